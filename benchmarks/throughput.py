@@ -171,11 +171,23 @@ def matmul_peak(size=2048):
 
 
 def flops_per_iteration(c, n=2048):
-    """XLA's FLOP count of the compiled solve for n cases, divided by n. XLA counts a while loop's body once, and
-    with n = 2048 the body is one Newton iteration of every case (railjax's work queue holds 2048 at a time), so
-    this is the FLOPs of one iteration of one case (plus the one-off work before and after the loop)."""
+    """XLA's FLOP count of railjax's batch-last Newton pass for n cases, divided by n. XLA counts a while loop's
+    body once, so this is the FLOPs of one Newton iteration of one case (plus the starting point and scales). The
+    pass is an internal of `railjax.solve` (its first stage, which solves every case of these benchmark cases):
+    the solve's own program also holds the globalised solver's loop, which XLA would count once too."""
+    from railjax import _solve
+
     c = subset(c, n)
-    fn = jax.jit(lambda f, r, v: railjax.solve(P.replace(friction=f), radius=r, speed=v).derailment_force)
+
+    def newton_pass(f, r, v):
+        p = P.replace(friction=f)
+        x_scale, r_scale = _solve._scales(p)
+        return _solve.newton_batch(lambda x: railjax.residual(x, p, r, v), _solve._starts(p, 1.0 / r)[0],
+                                   x_scale=x_scale, r_scale=r_scale, rtol=1e-10, atol=1e-10,
+                                   max_steps=_solve._FAST_STEPS,
+                                   contact_state=lambda x: _solve.contact_state(x, p, 1.0 / r))[0]
+
+    fn = jax.jit(newton_pass)
     analysis = fn.lower(c["friction"], c["radius"], c["speed"]).compile().cost_analysis()
     analysis = analysis[0] if isinstance(analysis, list) else analysis
     return analysis["flops"] / n

@@ -20,11 +20,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-DEFAULT_CHUNK_SIZE = 2**10
-"""Cases per compiled call. On the 2-core development machine (shared, so noisy; benchmarks/sweep.py, run
-`chunks`) a plain vmapped Newton loop ran 3–5× faster in chunks of 256–1024 than of 16384, whose working set
-(about 6 kB a case) leaves the caches; the solver's work queue made the rate flat within the noise from 256 to
-65536. The dispatch cost of a call is about 1 % at 1024."""
+DEFAULT_CHUNK_SIZE = 2**12
+"""Cases per compiled call. On the 2-core development machine (10⁵ random cases of benchmarks/throughput.py) the
+solve ran 295 000, 277 000, 375 000 and 399 000 cases/s in chunks of 512, 1024, 2048 and 4096 on one CPU device
+and 330 000, 433 000 and 508 000 cases/s in chunks of 1024, 2048 and 4096 on two (each device taking half a
+chunk). The compiled kernel alone on two devices ran 579 000 cases/s in chunks of 4096 and 437 000 in chunks of
+8192, whose working set leaves the L2 cache."""
 
 _CHUNKS_PER_TASK = 16
 """Chunks per Dask task, so that a task is worth its scheduling (about 0.5 s of work) yet many remain to balance
@@ -51,37 +52,48 @@ def bucket_size(n: int, chunk_size: int) -> int:
 
 
 @functools.cache
-def _compiled(fn, static: tuple, devices: tuple | None):
-    """`fn` with its static options, jitted; over several devices each runs the kernel on its own slice of the
-    batch (`shard_map`), so no device waits for another's Newton loop and no collective is needed."""
-    f = functools.partial(fn, **dict(static))
+def _compiled(fn, static: tuple, devices: tuple | None, treedef, batched: tuple[bool, ...]):
+    """`fn` with its static options as a jitted function of the flattened arguments (`treedef`), of which those
+    marked in `batched` carry the batch and the others are shared by every case. Over several devices each runs
+    the kernel on its own slice of the batch (`shard_map`), so no device waits for another's Newton loop and no
+    collective is needed."""
+
+    def f(*leaves):
+        return fn(*jax.tree_util.tree_unflatten(treedef, leaves), **dict(static))
+
     if devices is not None:
         mesh = Mesh(np.array(devices), ("batch",))
-        batch = PartitionSpec("batch")
+        specs = tuple(PartitionSpec("batch") if b else PartitionSpec() for b in batched)
         # The loop carries of a vmapped while_loop start out unbatched; the per-shard computation is purely
         # elementwise over the batch, so the varying-manual-axes check has nothing to protect here.
-        f = jax.shard_map(f, mesh=mesh, in_specs=batch, out_specs=batch, check_vma=False)
+        f = jax.shard_map(f, mesh=mesh, in_specs=specs, out_specs=PartitionSpec("batch"), check_vma=False)
     return jax.jit(f)
 
 
-def _local_program(fn, static: tuple):
+def _local_program(fn, static: tuple, treedef, batched: tuple[bool, ...]):
     """The compiled kernel for this process's local devices, and the multiple the batch must be padded to."""
     devices = tuple(jax.local_devices())
-    return _compiled(fn, static, devices if len(devices) > 1 else None), len(devices)
+    return _compiled(fn, static, devices if len(devices) > 1 else None, treedef, batched), len(devices)
 
 
-def _pad(tree, size: int):
+def _flatten(args):
+    """The leaves of `args`, which of them carry the batch (those that are not scalars), and the tree."""
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    return leaves, tuple(np.ndim(v) > 0 for v in leaves), treedef
+
+
+def _pad(leaf, size: int):
     """Repeat the last case up to `size` cases: padding with a real case keeps a chunk's Newton loop (which runs
     until its slowest case has converged) as short as the real cases need."""
+    n = leaf.shape[0]
+    return leaf if n == size else leaf[np.minimum(np.arange(size), n - 1)]
 
-    def pad(a):
-        n = a.shape[0]
-        if n == size:
-            return a
-        index = np.minimum(np.arange(size), n - 1)
-        return a[index]
 
-    return jax.tree_util.tree_map(pad, tree)
+def _call(fn, static: tuple, args, size: int):
+    """The kernel on one chunk of `args` (at most `size` cases), padded to `size`; outputs with the padding."""
+    leaves, batched, treedef = _flatten(args)
+    program, _ = _local_program(fn, static, treedef, batched)
+    return program(*(_pad(v, size) if b else v for v, b in zip(leaves, batched, strict=True)))
 
 
 def _round_up(n: int, multiple: int) -> int:
@@ -89,29 +101,35 @@ def _round_up(n: int, multiple: int) -> int:
 
 
 def map_batch(fn, args: tuple, *, static: dict, chunk_size: int | None = None):
-    """`fn(*args, **static)` for arrays that carry the batch on their leading axis, run in chunks of at most
-    `chunk_size` cases, each padded to a bucketed size and sharded over the local devices. Returns the outputs
-    as JAX arrays with the batch in front, as one call would.
+    """`fn(*args, **static)` for arrays that carry the batch on their leading axis (or are scalars shared by every
+    case), run in chunks of at most `chunk_size` cases, each padded to a bucketed size and sharded over the local
+    devices (`map_cases`). Returns the outputs as JAX arrays with the batch in front, as one call would.
 
     Under a JAX transformation (tracer arguments) it is the plain call: the enclosing `jit`, `vmap` or `grad`
     decides layout and placement.
     """
-    static = tuple(sorted(static.items()))
-    leaves = jax.tree_util.tree_leaves(args)
-    if any(isinstance(v, jax.core.Tracer) for v in leaves) or leaves[0].shape[0] == 0:
-        return _compiled(fn, static, None)(*args)
-    n = leaves[0].shape[0]
-    program, n_devices = _local_program(fn, static)
-    step = bucket_size(n, check_chunk_size(chunk_size))
-    size = _round_up(step, n_devices)
-    outs = []
-    for lo in range(0, n, step):
-        hi = min(lo + step, n)
-        chunk = jax.tree_util.tree_map(lambda a: a[lo:hi], args)
-        outs.append(jax.tree_util.tree_map(lambda a: a[: hi - lo], program(*_pad(chunk, size))))
-    if len(outs) == 1:
-        return outs[0]
-    return jax.tree_util.tree_map(lambda *parts: jnp.concatenate(parts), *outs)
+    leaves, batched, treedef = _flatten(args)
+    n = next(v.shape[0] for v, b in zip(leaves, batched, strict=True) if b)
+    if any(isinstance(v, jax.core.Tracer) for v in leaves) or n == 0:
+        return _compiled(fn, tuple(sorted(static.items())), None, treedef, batched)(*leaves)
+    # Host views of the batched inputs: slicing a chunk out of them costs no dispatch, and the outputs gathered
+    # on the host need no collective between devices.
+    host = tuple(np.asarray(v) if b else v for v, b in zip(leaves, batched, strict=True))
+    out = map_cases(fn, _Slices(host, batched, treedef), n, static=static, chunk_size=chunk_size)
+    return jax.tree_util.tree_map(jnp.asarray, out)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Slices:
+    """`(start, stop) -> args` of `map_batch`: the batched leaves sliced, the shared ones as they are."""
+
+    leaves: tuple
+    batched: tuple[bool, ...]
+    treedef: Any
+
+    def __call__(self, start: int, stop: int):
+        return jax.tree_util.tree_unflatten(self.treedef, [v[start:stop] if b else v for v, b in
+                                                           zip(self.leaves, self.batched, strict=True)])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,8 +147,7 @@ class _ChunkTask:
     def dispatch(self, lo: int):
         """Start the chunk at case `lo` (asynchronously) and return `(lo, hi, device outputs)`."""
         hi = min(lo + self.step, self.n)
-        program, n_devices = _local_program(self.fn, self.static)
-        out = program(*_pad(self.make_inputs(lo, hi), _round_up(self.step, n_devices)))
+        out = _call(self.fn, self.static, self.make_inputs(lo, hi), _round_up(self.step, jax.local_device_count()))
         return lo, hi, out if self.select is None else self.select(out)
 
     @staticmethod

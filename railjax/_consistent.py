@@ -42,10 +42,10 @@ def deflections(q, p: Params, curvature):
     """
     Yb, ab, Y, psi, y1, a1, y2, a2 = q
     a, A = p.half_wheelbase, p.bogie_half_spacing
-    s = jnp.stack([a, -a])
-    u = jnp.stack([y1, y2]) - Y - s * psi - a**2 * curvature / 2
-    v = jnp.stack([a1, a2]) - psi - s * curvature
-    dY = Y - Yb - jnp.stack([A, -A]) * ab - A**2 * curvature / 2
+    versine, bogie_versine = a**2 * curvature / 2, A**2 * curvature / 2
+    u = jnp.stack([y1 - Y - a * psi - versine, y2 - Y + a * psi - versine])
+    v = jnp.stack([a1 - psi - a * curvature, a2 - psi + a * curvature])
+    dY = jnp.stack([Y - Yb - A * ab - bogie_versine, Y - Yb + A * ab - bogie_versine])
     dpsi = psi - ab - A * curvature
     return u, v, dY, dpsi
 
@@ -58,8 +58,8 @@ def spring_potential(q, p: Params, curvature):
     the front and the rear bogie, so its lateral springs count half at each: ½ K̄y (ΔY_f² + ΔY_r²).
     """
     u, v, dY, dpsi = deflections(q, p, curvature)
-    primary = jnp.sum(p.primary_ky * u**2 + p.primary_kx * p.primary_half_spacing**2 * v**2)
-    secondary = p.secondary_ky / 2 * jnp.sum(dY**2) + p.secondary_kx * p.secondary_half_spacing**2 * dpsi**2
+    primary = sum(p.primary_ky * ui**2 + p.primary_kx * p.primary_half_spacing**2 * vi**2 for ui, vi in zip(u, v))
+    secondary = p.secondary_ky / 2 * sum(dYi**2 for dYi in dY) + p.secondary_kx * p.secondary_half_spacing**2 * dpsi**2
     return primary + secondary
 
 
@@ -68,9 +68,9 @@ def gravitational_potential(q, p: Params, curvature):
     its gradient is the paper's Q1 (Eq. 10) without the cant term, which is part of the load γnc."""
     W = axle_load(p)
     y0 = pure_rolling_offset(p, curvature)
-    y, alpha = q[jnp.array([4, 6])], q[jnp.array([5, 7])]
-    lateral = W * gravitational_stiffness_factor(p) * jnp.sum((y + y0) ** 2) / 2
-    yaw = -W * p.cone_angle * gravitational_yaw_lever(p) * jnp.sum(alpha**2) / 2
+    y, alpha = jnp.stack([q[4] + y0, q[6] + y0]), jnp.stack([q[5], q[7]])
+    lateral = W * gravitational_stiffness_factor(p) * jnp.sum(y**2, axis=0) / 2
+    yaw = -W * p.cone_angle * gravitational_yaw_lever(p) * jnp.sum(alpha**2, axis=0) / 2
     return lateral + yaw
 
 
@@ -86,8 +86,11 @@ def consistent_suspension(q, p: Params, curvature, gnc):
     Same role and signature as `_residual.paper_suspension`: `_residual.wheelset_forces` adds the wheelsets'
     gravitational stiffness, creep forces and centrifugal loads.
     """
-    loads = jnp.zeros(8, dtype=q.dtype).at[0].set(p.car_body_mass / 2 * gnc).at[2].set(p.bogie_mass * gnc)
-    return jax.grad(spring_potential)(q, p, curvature) - loads
+    # The potential of a batch (batch-last unknowns) is the sum over its independent cases.
+    rows = list(jax.grad(lambda q: jnp.sum(spring_potential(q, p, curvature)))(tuple(q)))
+    rows[0] = rows[0] - p.car_body_mass / 2 * gnc
+    rows[2] = rows[2] - p.bogie_mass * gnc
+    return jnp.stack(rows)
 
 
 def _out(unit, meaning):

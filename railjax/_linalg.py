@@ -44,7 +44,7 @@ def solve(matrix, rhs, *, pivoting: bool = True):
 def _eliminate_in_order(matrix, rhs):
     """Gaussian elimination without row exchanges on scalar entries, then back substitution."""
     n = matrix.shape[-1]
-    return jnp.stack(_scalar_elimination([[matrix[i, j] for j in range(n)] for i in range(n)],
+    return jnp.stack(eliminate([[matrix[i, j] for j in range(n)] for i in range(n)],
                                          [rhs[i] for i in range(n)]))
 
 
@@ -57,12 +57,13 @@ def _eliminate_batch_last(axis_size, in_batched, matrix, rhs):
     n = matrix.shape[-1]
     # The barrier keeps XLA from fusing the transposition into every consumer (which would stride again).
     m, r = jax.lax.optimization_barrier((jnp.moveaxis(matrix, 0, -1), jnp.moveaxis(rhs, 0, -1)))
-    x = _scalar_elimination([[m[i, j] for j in range(n)] for i in range(n)], [r[i] for i in range(n)])
+    x = eliminate([[m[i, j] for j in range(n)] for i in range(n)], [r[i] for i in range(n)])
     return jnp.moveaxis(jnp.stack(x), -1, 0), True
 
 
-def _scalar_elimination(a, b):
-    """Elimination in the natural order and back substitution on lists of entries (arrays of any common shape)."""
+def eliminate(a, b):
+    """Solve a x = b by elimination in the natural order and back substitution, on nested lists of entries `a[i][j]`
+    and `b[i]` (arrays of one shape, or broadcasting: each entry may hold a whole batch); returns the list of x_i."""
     n = len(b)
     a = [list(row) for row in a]
     b = list(b)

@@ -15,6 +15,7 @@ the cases that did not converge:
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -184,7 +185,8 @@ def named_objective(weights: Mapping[str, float], *, temperature: float = 0.01, 
     for name, w in weights.items():
         if name not in OBJECTIVES:
             raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")
-        if isinstance(w, bool) or not isinstance(w, int | float) or not w >= 0:
-            raise ValueError(f"weight of objective {name} must be a number ≥ 0, got {w!r}")
+        # w <= float max also rejects integers beyond the float range (an exact int/float comparison)
+        if isinstance(w, bool) or not isinstance(w, int | float) or not 0 <= w <= sys.float_info.max:
+            raise ValueError(f"weight of objective {name} must be a finite number ≥ 0, got {w!r}")
     terms = tuple(OBJECTIVES[n](temperature, fraction, k) for n in weights)
     return WeightedSum(terms, jnp.asarray([float(w) for w in weights.values()]))

@@ -97,17 +97,23 @@ def flange_conditions(q, flange, p: Params, curvature):
     Billups' box form φ(y + c, −φ(c − y, F/k)) of the Fischer–Burmeister function φ states all of it in one
     equation whose squared norm is smooth enough for a line search.
     """
-    y0 = pure_rolling_offset(p, curvature)
-    k = contact_scale(p)
-    position = jnp.stack([q[4], q[6]]) + y0
-    c = p.flange_clearance
-    return k * fischer_burmeister(position + c, -fischer_burmeister(c - position, flange / k))
+    y0, k, c = pure_rolling_offset(p, curvature), contact_scale(p), p.flange_clearance
+    rows = []
+    for y, force in ((q[4], flange[0]), (q[6], flange[1])):
+        position = y + y0
+        rows.append(k * fischer_burmeister(position + c, -fischer_burmeister(c - position, force / k)))
+    return jnp.stack(rows)
 
 
 def residual(x, params: Params, radius, speed, model: str = "paper"):
-    """Residual of the equilibrium A(q) q = b (Eq. 11) with flange contact (Sect. 4.1), 10 rows (module doc)."""
+    """Residual of the equilibrium A(q) q = b (Eq. 11) with flange contact (Sect. 4.1), 10 rows (module doc).
+
+    `x` is an array of the 10 unknowns or a sequence of 10 arrays of one shape (a batch laid out batch-last, as
+    `_batch_newton` passes it); the parameters, `radius` and `speed` broadcast against the unknowns, and the rows
+    are stacked in front: shape (10, *batch).
+    """
     curvature = 1.0 / radius
-    q, flange = x[:8], x[8:]
+    q, flange = tuple(x[:8]), jnp.stack(list(x[8:10]))
     gnc = uncompensated_acceleration(params, curvature, speed)
     forces = MODELS[model](q, params, curvature, gnc) + wheelset_forces(q, params, curvature, gnc)
     # The flange force acts on the wheelset's lateral row as one more restoring force (Eq. 12).

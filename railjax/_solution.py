@@ -55,9 +55,9 @@ def nadal_limit(p: Params):
 def contact_state(x, p: Params, curvature):
     """+1 where a wheelset touches the outer rail, −1 the inner rail, 0 free: the branch of the clip in the
     complementarity rows of the residual (module `_residual`) that x lies on."""
-    trial = jnp.stack([x[4], x[6]]) + pure_rolling_offset(p, curvature) + x[8:10] / contact_scale(p)
-    c = p.flange_clearance
-    return jnp.where(trial >= c, 1, jnp.where(trial <= -c, -1, 0)).astype(jnp.int32)
+    y0, k, c = pure_rolling_offset(p, curvature), contact_scale(p), p.flange_clearance
+    trial = (x[4] + y0 + x[8] / k, x[6] + y0 + x[9] / k)
+    return jnp.stack([jnp.where(t >= c, 1, jnp.where(t <= -c, -1, 0)) for t in trial]).astype(jnp.int32)
 
 
 def make_solution(x, stats: RootStats, p: Params, curvature, speed) -> Solution:

@@ -7,49 +7,105 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _linalg
+from ._batch_newton import newton_batch
 from ._batching import map_batch
 from ._contact_mechanics import CREEP_COEFFICIENTS, contact_parameters
 from ._kinematics import axle_load, pure_rolling_offset
 from ._params import PARAMETERS, Params, check_params, real_array
 from ._residual import MODELS, residual
 from ._solution import Solution, contact_state, make_solution
-from ._solver import METHODS, Status, find_root
+from ._solver import METHODS, RootStats, Status, find_root
 
 
 def _scales(p: Params):
     """Typical sizes of the unknowns (m, rad, N) and of the residual rows (N, N·m), for the solver's norms."""
     c, a, W = p.flange_clearance, p.half_wheelbase, axle_load(p)
-    one = jnp.ones_like(W)
-    x_scale = jnp.stack([c, c / a, c, c / a, c, c / a, c, c / a, W, W]) * one
-    r_scale = jnp.stack([W, W * a, W, W * a, W, W * a, W, W * a, W, W]) * one
+    c, a, W = jnp.broadcast_arrays(c, a, W)
+    x_scale = jnp.stack([c, c / a, c, c / a, c, c / a, c, c / a, W, W])
+    r_scale = jnp.stack([W, W * a, W, W * a, W, W * a, W, W * a, W, W])
     return x_scale, r_scale
 
 
 def _starts(p: Params, curvature):
     """Starting points of the solver, one per flange contact pattern, most often right first: the leading
     wheelset on the outer rail, both free, the leading wheelset on the inner rail, the leading on the outer and the
-    trailing on the inner rail (`_solver.find_root` tries them in turn; docs/solver.md)."""
+    trailing on the inner rail (`_solver.find_root` tries them in turn; docs/solver.md). Shape (4, 10, *batch)."""
     c, y0, W = p.flange_clearance, pure_rolling_offset(p, curvature), axle_load(p)
-    free = jnp.zeros(10, dtype=jnp.result_type(c, y0, W))
-    outer = free.at[4].set(c - y0).at[8].set(0.3 * W)
-    inner = free.at[4].set(-c - y0).at[8].set(-0.3 * W)
-    return jnp.stack([outer, free, inner, outer.at[6].set(-c - y0).at[9].set(-0.1 * W)])
+    zero = jnp.zeros(jnp.broadcast_shapes(jnp.shape(c), jnp.shape(y0), jnp.shape(W)), jnp.result_type(c, y0, W))
+
+    def start(y1=0.0, force1=0.0, y2=0.0, force2=0.0):
+        return jnp.stack([zero, zero, zero, zero, zero + y1, zero, zero + y2, zero, zero + force1, zero + force2])
+
+    return jnp.stack([start(c - y0, 0.3 * W), start(), start(-c - y0, -0.3 * W),
+                      start(c - y0, 0.3 * W, -c - y0, -0.1 * W)])
 
 
-def _solve_one(params: Params, radius, speed, *, model, method, rtol, atol, max_steps) -> Solution:
-    """One case; gradients by implicit differentiation at the solution (`jax.lax.custom_root`).
+_FAST_STEPS = 12
+"""Iteration cap of the plain Newton pass (`_batch_newton`); the cases it leaves go to the globalised solver."""
 
-    The Newton loop runs on gradient-stopped inputs, so no transformation ever enters it; `custom_root` (with the
-    loop's result as its "solve") then attaches the implicit derivative −J⁻¹ ∂r/∂p at the solution. A case that did
-    not converge is linearised at x = 0 with J replaced by the identity: its outputs are NaN constants, and this
-    keeps their zero cotangents from turning into NaN (0 · NaN) in a batch gradient.
+_RESCUE_SIZE = 64
+"""Cases that the globalised solver takes at a time after the plain Newton pass (they are few: docs/solver.md)."""
+
+
+def _batch_axes(tree):
+    """vmap axes of a flat batch: 0 for the leaves with the batch in front, None for the scalars shared by all."""
+    return jax.tree_util.tree_map(lambda v: 0 if jnp.ndim(v) else None, tree)
+
+
+def _find_root_one(params: Params, radius, speed, *, model, method, rtol, atol, max_steps):
+    """One case by `_solver.find_root`, from every starting point of `_starts` in turn."""
+    x_scale, r_scale = _scales(params)
+    return find_root(lambda x: residual(x, params, radius, speed, model), _starts(params, 1.0 / radius),
+                     x_scale=x_scale, r_scale=r_scale, method=method, rtol=rtol, atol=atol, max_steps=max_steps,
+                     contact_state=lambda x: contact_state(x, params, 1.0 / radius))
+
+
+def _equilibrium(params: Params, radius, speed, *, model, method, rtol, atol, max_steps):
+    """The unknowns x (batch, 10) and `RootStats` of a flat batch (module `_batching`), values only.
+
+    With Newton's method the whole batch first takes plain Newton steps batch-last from the first starting point
+    (`_batch_newton`); the cases that did not converge there, `_RESCUE_SIZE` at a time, are then solved by the
+    globalised `find_root` from the beginning, and their iterations add up.
     """
+    options = dict(model=model, method=method, rtol=rtol, atol=atol, max_steps=max_steps)
+    args = jax.lax.stop_gradient((params, radius, speed))
+    axes = _batch_axes(args)
+    robust = jax.vmap(functools.partial(_find_root_one, **options), in_axes=axes)
+    if method != "newton":
+        return robust(*args)
+    p, radius, speed = args
     curvature = 1.0 / radius
-    p0, radius0, speed0 = jax.lax.stop_gradient((params, radius, speed))
-    x_scale, r_scale = _scales(p0)
-    x, stats = find_root(lambda x: residual(x, p0, radius0, speed0, model), _starts(p0, 1.0 / radius0),
-                         x_scale=x_scale, r_scale=r_scale, method=method, rtol=rtol, atol=atol, max_steps=max_steps,
-                         contact_state=lambda x: contact_state(x, p0, 1.0 / radius0))
+    x_scale, r_scale = _scales(p)
+    x, fast = newton_batch(lambda x: residual(x, p, radius, speed, model), _starts(p, curvature)[0],
+                           x_scale=x_scale, r_scale=r_scale, contact_state=lambda x: contact_state(x, p, curvature),
+                           rtol=rtol, atol=atol, max_steps=min(max_steps, _FAST_STEPS))
+    stats = RootStats(jnp.where(fast.converged, Status.CONVERGED, Status.MAX_STEPS).astype(jnp.int32),
+                      fast.iterations, fast.residual_norm, fast.step_norm)
+    n = radius.shape[0]
+    size = min(n, _RESCUE_SIZE)
+
+    def rescue(carry):
+        x, stats, waiting = carry
+        (index,) = jnp.nonzero(waiting, size=size, fill_value=n)  # n (out of range) where none is left
+        row = jnp.minimum(index, n - 1)
+        x_new, new = robust(*jax.tree_util.tree_map(lambda v, axis: v if axis is None else v[row], args, axes))
+        update = RootStats(new.status, stats.iterations[row] + new.iterations, new.residual_norm, new.step_norm)
+        stats = jax.tree_util.tree_map(lambda old, v: old.at[index].set(v, mode="drop"), stats, update)
+        return x.at[index].set(x_new, mode="drop"), stats, waiting.at[index].set(False, mode="drop")
+
+    x, stats, _ = jax.lax.while_loop(lambda c: jnp.any(c[2]), rescue, (x.T, stats, ~fast.converged))
+    return x, stats
+
+
+def _solution_one(x, stats, params: Params, radius, speed, *, model) -> Solution:
+    """The outputs of one solved case, differentiable by implicit differentiation at the solution
+    (`jax.lax.custom_root`).
+
+    The solver runs on gradient-stopped inputs (`_equilibrium`), so no transformation ever enters it;
+    `custom_root` (with the solver's result as its "solve") then attaches the implicit derivative −J⁻¹ ∂r/∂p at the
+    solution. A case that did not converge is linearised at x = 0 with J replaced by the identity: its outputs are
+    NaN constants, and this keeps their zero cotangents from turning into NaN (0 · NaN) in a batch gradient.
+    """
     converged = stats.status == Status.CONVERGED
 
     def f(x):
@@ -62,13 +118,16 @@ def _solve_one(params: Params, radius, speed, *, model, method, rtol, atol, max_
         return jax.lax.custom_linear_solve(g, y, dense_solve, transpose_solve=dense_solve)
 
     x = jax.lax.custom_root(f, jnp.where(converged, x, 0.0), lambda f, x: x, tangent_solve)
-    return make_solution(x, stats, params, curvature, speed)
+    return make_solution(x, stats, params, 1.0 / radius, speed)
 
 
 def _solve_flat(params, radius, speed, *, model, method, rtol, atol, max_steps):
-    """The kernel: cases along the leading axis of every argument (`_batching` jits, chunks and shards it)."""
-    one = functools.partial(_solve_one, model=model, method=method, rtol=rtol, atol=atol, max_steps=max_steps)
-    return jax.vmap(one)(params, radius, speed)
+    """The kernel: `radius` and `speed` (batch,), each parameter (batch,) or a scalar shared by the batch
+    (`_batching` jits, chunks and shards it)."""
+    x, stats = _equilibrium(params, radius, speed, model=model, method=method, rtol=rtol, atol=atol,
+                            max_steps=max_steps)
+    one = functools.partial(_solution_one, model=model)
+    return jax.vmap(one, in_axes=(0, 0, *_batch_axes((params, radius, speed))))(x, stats, params, radius, speed)
 
 
 def _check_operating_point(radius, speed):
@@ -143,7 +202,9 @@ def solve(params: Params | None = None, radius=280.0, speed=13.0, *, model: str 
         names = (*PARAMETERS, "radius", "speed")
         shapes = ", ".join(f"{n} {v.shape}" for n, v in zip(names, leaves, strict=True) if v.ndim)
         raise ValueError(f"array arguments do not broadcast together: {shapes}") from None
-    flat = [jnp.broadcast_to(v, shape).reshape(-1) for v in leaves]
+    # A parameter shared by every case stays a scalar: the kernel computes what depends on it alone once.
+    flat = [v.reshape(()) if v.size == 1 and i < len(leaves) - 2 else jnp.broadcast_to(v, shape).reshape(-1)
+            for i, v in enumerate(leaves)]
     flat_params = jax.tree_util.tree_unflatten(treedef, flat[:-2])
     if creep_coefficients == "hertz-kalker":
         flat_params = contact_parameters(flat_params)

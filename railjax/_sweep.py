@@ -96,8 +96,9 @@ class _GridCases:
         shape = tuple(len(v) for _, v in self.axes)
         index = np.unravel_index(np.arange(start, stop), shape)
         dtype = jnp.result_type(float)
-        columns = {name: np.full(stop - start, value, dtype) for name, value in self.fixed}
+        columns = {name: np.asarray(value, dtype) for name, value in self.fixed}  # scalars: shared by the chunk
         columns.update({name: values.astype(dtype)[i] for (name, values), i in zip(self.axes, index, strict=True)})
+        columns.update({name: np.broadcast_to(columns[name], stop - start) for name in OPERATING_POINT})
         params = Params(**{name: columns[name] for name in PARAMETERS})
         if self.hertz_kalker:
             params = contact_parameters(params)

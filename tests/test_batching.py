@@ -55,8 +55,7 @@ def one_by_one(cases):
 
 
 def _flat_inputs(radius, speed):
-    n = len(radius)
-    params = jax.tree_util.tree_map(lambda v: np.full(n, v), railjax.Params())
+    params = jax.tree_util.tree_map(np.asarray, railjax.Params())  # scalars shared by every case, as in solve
     return params, np.asarray(radius, float), np.asarray(speed, float)
 
 
@@ -73,7 +72,8 @@ def test_bucket_sizes_are_few_and_waste_at_most_half():
 
 
 def test_a_new_batch_size_of_the_same_order_does_not_recompile():
-    program = _batching._compiled(_affine, (("scale", 2.0),), None)
+    _, batched, treedef = _batching._flatten((np.zeros(9),))
+    program = _batching._compiled(_affine, (("scale", 2.0),), None, treedef, batched)
     before = program._cache_size()
     for n in (9, 12, 16):
         x = np.arange(n, dtype=float)
@@ -107,8 +107,8 @@ def test_every_call_has_the_chunk_size_and_at_most_two_chunks_are_alive():
 
 def test_chunked_solve_is_bit_for_bit_the_case_by_case_solve(cases, one_by_one):
     """Cases solved with different neighbours and padding (two chunks of 8) give the same bits as alone."""
-    out = _batching.map_cases(_solve_flat, lambda lo, hi: jax.tree_util.tree_map(lambda a: a[lo:hi],
-                              _flat_inputs(*cases)), 12, static=STATIC, chunk_size=8)
+    out = _batching.map_cases(_solve_flat, lambda lo, hi: jax.tree_util.tree_map(
+        lambda a: a[lo:hi] if np.ndim(a) else a, _flat_inputs(*cases)), 12, static=STATIC, chunk_size=8)
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(out, f), one_by_one[f], err_msg=f)
     assert out.converged.all()
@@ -123,7 +123,8 @@ def test_sharded_over_two_cpu_devices_matches_one_device(tmp_path, cases, one_by
         import jax, numpy as np, railjax
         from railjax import _batching, _solve
         assert jax.local_device_count() == 2, jax.devices()
-        assert _batching._local_program(_solve._solve_flat, ())[1] == 2
+        _, batched, treedef = _batching._flatten((np.zeros(8),))
+        assert _batching._local_program(_solve._solve_flat, (), treedef, batched)[1] == 2
         data = np.load(sys.argv[1])
         sol = railjax.solve(radius=data["radius"], speed=data["speed"])
         np.savez(sys.argv[2], **{{f: np.asarray(getattr(sol, f)) for f in {FIELDS!r}}})

@@ -179,9 +179,12 @@ def test_batched_equals_unbatched(design):
         one = railjax.solve(_case(params, i), radius=radius[i], speed=speed[i])
         for name in ("status", "contact", "converged", "in_domain"):
             assert np.array_equal(np.asarray(getattr(one, name)), np.asarray(getattr(batched, name))[i])
-        for name in ("q", "flange_forces", "derailment_force", "creep_force", "creep_forces", "nadal_ratio"):
+        # A scalar parameter and its batch copy compile to different programs: equal to rounding (forces to
+        # 1e-9 N, about 1e-14 of the wheel load).
+        for name, atol in (("q", 1e-12), ("flange_forces", 1e-9), ("derailment_force", 1e-9), ("creep_force", 1e-9),
+                           ("creep_forces", 1e-9), ("nadal_ratio", 1e-12)):
             np.testing.assert_allclose(np.asarray(getattr(one, name)), np.asarray(getattr(batched, name))[i],
-                                       rtol=1e-9, atol=1e-12)
+                                       rtol=1e-9, atol=atol, err_msg=name)
 
 
 def _fixed_design():

@@ -182,14 +182,19 @@ def test_work_queue_gives_each_case_its_own_answer(monkeypatch, grid):
     """Through a queue of 16 slots (refills, restarts) each case gets the same status, iteration count and
     solution as in a batch that holds every case in its own slot from the start."""
     params, radius, speed = wide_sample(48, np.random.default_rng(3))
-    alone = railjax.solve(params, radius=radius, speed=speed)  # 64 slots: the grid's compiled program
+
+    def run():
+        return jax.jit(jax.vmap(functools.partial(solve_case, max_steps=100)))(batch(params, 48), radius, speed)
+
+    x_alone, alone = run()  # 48 slots: every case in its own
     monkeypatch.setattr(_solver, "_SLOTS", 16)
-    x, stats = jax.jit(jax.vmap(functools.partial(solve_case, max_steps=100)))(batch(params, 48), radius, speed)
+    x, stats = run()
     np.testing.assert_array_equal(stats.status, alone.status)
     np.testing.assert_array_equal(stats.iterations, alone.iterations)
-    ok = np.asarray(alone.converged)
+    ok = np.asarray(alone.status) == railjax.Status.CONVERGED
+    assert ok.mean() > 0.9
     x_scale = np.asarray(jax.vmap(lambda p: _scales(p)[0])(batch(params, 48)))
-    np.testing.assert_allclose(np.asarray(x)[ok] / x_scale[ok], unknowns(alone)[ok] / x_scale[ok], atol=1e-8)
+    np.testing.assert_allclose(np.asarray(x)[ok] / x_scale[ok], np.asarray(x_alone)[ok] / x_scale[ok], atol=1e-8)
     assert np.asarray(alone.iterations).sum() > 16 * np.asarray(alone.iterations).max()  # slots were refilled
 
 

@@ -117,4 +117,4 @@ def test_a_chunk_pickles_with_its_kernel_by_reference():
     params, radius, speed = back.make_inputs(0, 2)
     _same(radius, RADIUS)
     _same(speed, [10.0, 10.0])
-    assert dataclasses.asdict(params)["cant"].shape == (2,)
+    assert dataclasses.asdict(params)["cant"].shape == ()  # a fixed value stays a scalar shared by the chunk
