@@ -4,7 +4,6 @@ prints one line on stderr naming it, exits 2 and leaves no file behind (issue 6,
 Nothing here reaches a solve: every bad input must be rejected before the compiled program runs.
 """
 
-import math
 
 import numpy as np
 import pytest

@@ -18,7 +18,8 @@ from railjax._solve import _solve_flat
 FIELDS = ("q", "flange_forces", "derailment_force", "creep_force", "nadal_ratio", "converged", "status",
           "iterations")
 # solve's kernel options, as `railjax.solve` passes them in float64
-STATIC = dict(model="paper", method="newton", rtol=1e-10, atol=1e-10, max_steps=railjax.solve.__kwdefaults__["max_steps"])
+STATIC = dict(model="paper", method="newton", rtol=1e-10, atol=1e-10,
+              max_steps=railjax.solve.__kwdefaults__["max_steps"])
 
 
 def _affine(x, *, scale):

@@ -3,9 +3,9 @@
 import jax
 import numpy as np
 import pytest
+from helpers import default_derived, paper_matrix
 
 import railjax
-from helpers import default_derived, paper_matrix
 
 RNG = np.random.default_rng(1)
 DEFAULT = railjax.Params()

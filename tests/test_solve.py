@@ -4,9 +4,9 @@ import jax
 import numpy as np
 import pytest
 import scipy.optimize
+from helpers import assert_close
 
 import railjax
-from helpers import assert_close
 from railjax._validation import TABLE3, table3
 
 P = railjax.Params()
