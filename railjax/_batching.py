@@ -100,22 +100,41 @@ def _round_up(n: int, multiple: int) -> int:
     return -(-n // multiple) * multiple
 
 
-def map_batch(fn, args: tuple, *, static: dict, chunk_size: int | None = None):
+@dataclasses.dataclass(frozen=True)
+class Fallback:
+    """A second kernel for the cases that the first leaves unsolved.
+
+    `needs(outputs)` marks them (on the device, before any `select`); `fn` (same arguments and static options as
+    the first kernel) solves them, gathered from their chunk `size` at a time, so that it has one compiled
+    program and is compiled only if some case needs it; `combined` does both in one program, for use under a JAX
+    transformation, where the host cannot step in between. All three are module-level functions (they pickle by
+    reference to Dask workers)."""
+
+    fn: Callable
+    needs: Callable
+    combined: Callable
+    size: int = 64
+
+
+def map_batch(fn, args: tuple, *, static: dict, chunk_size: int | None = None, fallback: Fallback | None = None):
     """`fn(*args, **static)` for arrays that carry the batch on their leading axis (or are scalars shared by every
     case), run in chunks of at most `chunk_size` cases, each padded to a bucketed size and sharded over the local
-    devices (`map_cases`). Returns the outputs as JAX arrays with the batch in front, as one call would.
+    devices, with the `fallback` kernel for the cases `fn` leaves (`map_cases`). Returns the outputs as JAX arrays
+    with the batch in front, as one call would.
 
-    Under a JAX transformation (tracer arguments) it is the plain call: the enclosing `jit`, `vmap` or `grad`
-    decides layout and placement.
+    Under a JAX transformation (tracer arguments) it is the plain call of `fn` (or `fallback.combined`): the
+    enclosing `jit`, `vmap` or `grad` decides layout and placement.
     """
     leaves, batched, treedef = _flatten(args)
     n = next(v.shape[0] for v, b in zip(leaves, batched, strict=True) if b)
     if any(isinstance(v, jax.core.Tracer) for v in leaves) or n == 0:
-        return _compiled(fn, tuple(sorted(static.items())), None, treedef, batched)(*leaves)
+        kernel = fn if fallback is None else fallback.combined
+        return _compiled(kernel, tuple(sorted(static.items())), None, treedef, batched)(*leaves)
     # Host views of the batched inputs: slicing a chunk out of them costs no dispatch, and the outputs gathered
     # on the host need no collective between devices.
     host = tuple(np.asarray(v) if b else v for v, b in zip(leaves, batched, strict=True))
-    out = map_cases(fn, _Slices(host, batched, treedef), n, static=static, chunk_size=chunk_size)
+    out = map_cases(fn, _Slices(host, batched, treedef), n, static=static, chunk_size=chunk_size,
+                    fallback=fallback)
     return jax.tree_util.tree_map(jnp.asarray, out)
 
 
@@ -143,18 +162,36 @@ class _ChunkTask:
     select: Callable | None
     n: int
     step: int
+    fallback: Fallback | None = None
+
+    def _selected(self, out):
+        return out if self.select is None else self.select(out)
 
     def dispatch(self, lo: int):
-        """Start the chunk at case `lo` (asynchronously) and return `(lo, hi, device outputs)`."""
+        """Start the chunk at case `lo` (asynchronously) and return what `fetch` needs: its span, its inputs, the
+        cases marked for the fallback and the (selected) device outputs."""
         hi = min(lo + self.step, self.n)
-        out = _call(self.fn, self.static, self.make_inputs(lo, hi), _round_up(self.step, jax.local_device_count()))
-        return lo, hi, out if self.select is None else self.select(out)
+        inputs = self.make_inputs(lo, hi)
+        out = _call(self.fn, self.static, inputs, _round_up(self.step, jax.local_device_count()))
+        marked = None if self.fallback is None else self.fallback.needs(out)
+        return lo, hi, inputs, marked, self._selected(out)
 
-    @staticmethod
-    def fetch(started) -> tuple[int, Any]:
-        """Wait for a dispatched chunk; its outputs in host memory, padding removed."""
-        lo, hi, out = started
-        return lo, jax.tree_util.tree_map(lambda a: np.asarray(a)[: hi - lo], out)
+    def fetch(self, started) -> tuple[int, Any]:
+        """Wait for a dispatched chunk; its outputs in host memory, padding removed, with the cases marked for
+        the fallback solved by it."""
+        lo, hi, inputs, marked, out = started
+        out = jax.tree_util.tree_map(lambda a: np.asarray(a)[: hi - lo], out)
+        index = [] if marked is None else np.flatnonzero(np.asarray(marked)[: hi - lo])
+        if len(index):
+            out = jax.tree_util.tree_map(np.array, out)  # writable copies
+            size = _round_up(self.fallback.size, jax.local_device_count())
+            for k in range(0, len(index), self.fallback.size):
+                part = index[k:k + self.fallback.size]
+                picked = jax.tree_util.tree_map(lambda a, part=part: a[part] if np.ndim(a) else a, inputs)
+                new = self._selected(_call(self.fallback.fn, self.static, picked, size))
+                jax.tree_util.tree_map(lambda o, v, part=part: o.__setitem__(part, np.asarray(v)[: len(part)]),
+                                       out, new)
+        return lo, out
 
     def __call__(self, lo: int, hi: int) -> tuple[int, Any]:
         """Cases `lo … hi − 1` (several chunks, on a Dask worker) in host memory."""
@@ -191,7 +228,7 @@ def _run_dask(client, task: _ChunkTask):
             running.add(client.submit(task, *s, pure=False))
 
 
-class _ProgressBar:
+class ProgressBar:
     """A one-line progress bar on stderr, redrawn at most 10 times a second."""
 
     def __init__(self, total: int, enabled: bool):
@@ -217,7 +254,7 @@ class _ProgressBar:
 
 
 def map_cases(fn, make_inputs: Callable, n: int, *, static: dict, chunk_size: int | None = None,
-              select: Callable | None = None, client=None, progress: bool = False):
+              select: Callable | None = None, client=None, progress: bool = False, fallback: Fallback | None = None):
     """`fn` over `n` cases whose inputs `make_inputs(start, stop)` builds one chunk at a time, so that memory is
     bounded by the chunk size plus the collected outputs (which `select`, applied to each chunk's outputs before
     they leave the device, can thin out).
@@ -230,15 +267,16 @@ def map_cases(fn, make_inputs: Callable, n: int, *, static: dict, chunk_size: in
     - `client`: a `dask.distributed.Client`; the chunks then run on its workers (a task is several chunks), each
       with the same kernel compiled once per worker process. `make_inputs` and `select` must pickle.
     - `progress`: draw a progress bar on stderr.
+    - `fallback`: a `Fallback` kernel for the cases `fn` leaves, run on them right after their chunk.
 
     **Returns:** the outputs as numpy arrays with the `n` cases in front.
     """
     if n < 1:
         raise ValueError(f"the number of cases must be at least 1, got {n}")
     step = bucket_size(n, check_chunk_size(chunk_size))
-    task = _ChunkTask(fn, tuple(sorted(static.items())), make_inputs, select, n, step)
+    task = _ChunkTask(fn, tuple(sorted(static.items())), make_inputs, select, n, step, fallback)
     chunks = _run_local(task, range(0, n, step)) if client is None else _run_dask(client, task)
-    results, bar = None, _ProgressBar(n, progress)
+    results, bar = None, ProgressBar(n, progress)
     try:
         for lo, out in chunks:
             if results is None:

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _kalker_table
 from ._kinematics import effective_conicity, wheel_load
-from ._params import Params, _out_of_range, accepted_range, check_params, parameter_info
+from ._params import Params, accepted_range, check_params, out_of_range, parameter_info
 
 __all__ = ["CREEP_COEFFICIENTS", "hertz_contact", "kalker_coefficients", "creep_coefficients", "contact_parameters"]
 
@@ -50,7 +50,7 @@ def _check(name, value, bad, accepted):
 
 def _check_field(name, value):
     """`_check` for an argument that is also a `Params` field, against that field's range."""
-    _check(name, value, lambda arr: _out_of_range(arr, parameter_info(name)), accepted_range(name))
+    _check(name, value, lambda arr: out_of_range(arr, parameter_info(name)), accepted_range(name))
 
 
 def _elliptic(g):

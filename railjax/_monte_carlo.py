@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import atomic_write
-from ._params import PARAMETERS, Params, _out_of_range, check_vehicle, parameter_info
+from ._params import PARAMETERS, Params, check_vehicle, out_of_range, parameter_info
 from ._quantiles import Sketch
 from ._sampling import MAX_POINTS, METHODS, points
 from ._solution import nadal_limit
@@ -39,7 +39,7 @@ def evaluate(bound: BoundTolerances, u, params: Params, radius: np.ndarray, spee
     drawn = np.asarray(values(bound, u))
     bad = np.zeros(drawn.shape[0], bool)
     for j, name in enumerate(bound.names):
-        bad |= _out_of_range(drawn[:, j], parameter_info(name))
+        bad |= out_of_range(drawn[:, j], parameter_info(name))
     drawn = np.where(bad[:, None], bound.nominal, drawn)
     sol = solve(params.replace(**{name: drawn[:, j, None] for j, name in enumerate(bound.names)}), radius, speed,
                 model=model)

@@ -127,7 +127,7 @@ def real_array(value) -> np.ndarray:
     return arr.astype(float)
 
 
-def _out_of_range(values: np.ndarray, info: dict) -> np.ndarray:
+def out_of_range(values: np.ndarray, info: dict) -> np.ndarray:
     bad = ~np.isfinite(values)
     if info["low"] is not None:
         bad |= values <= info["low"] if info["low_open"] else values < info["low"]
@@ -165,7 +165,7 @@ def check_params(params: Params) -> None:
         except (TypeError, ValueError, OverflowError):
             raise ValueError(f"parameter {f.name} must be a real number in {accepted_range(f.name)}, "
                              f"got {value!r}") from None
-        bad = _out_of_range(arr, f.metadata)
+        bad = out_of_range(arr, f.metadata)
         if bad.any():
             first = arr[bad].flat[0] if arr.ndim else arr
             raise ValueError(f"parameter {f.name} = {first:g} is outside its accepted range "

@@ -8,7 +8,7 @@ import numpy as np
 
 from . import _linalg
 from ._batch_newton import newton_batch
-from ._batching import map_batch
+from ._batching import Fallback, map_batch
 from ._contact_mechanics import CREEP_COEFFICIENTS, contact_parameters
 from ._kinematics import axle_load, pure_rolling_offset
 from ._params import PARAMETERS, Params, check_params, real_array
@@ -60,12 +60,13 @@ def _find_root_one(params: Params, radius, speed, *, model, method, rtol, atol, 
                      contact_state=lambda x: contact_state(x, params, 1.0 / radius))
 
 
-def _equilibrium(params: Params, radius, speed, *, model, method, rtol, atol, max_steps):
+def _equilibrium(params: Params, radius, speed, *, stages, model, method, rtol, atol, max_steps):
     """The unknowns x (batch, 10) and `RootStats` of a flat batch (module `_batching`), values only.
 
-    With Newton's method the whole batch first takes plain Newton steps batch-last from the first starting point
-    (`_batch_newton`); the cases that did not converge there, `_RESCUE_SIZE` at a time, are then solved by the
-    globalised `find_root` from the beginning, and their iterations add up.
+    With Newton's method the `"plain"` stage takes plain Newton steps on the whole batch batch-last from the first
+    starting point (`_batch_newton`); the `"rescue"` stage solves the cases that did not converge there (all the
+    cases, if it runs alone), `_RESCUE_SIZE` at a time, from the beginning by the globalised `find_root`, their
+    iterations adding up. Other methods are `find_root` alone.
     """
     options = dict(model=model, method=method, rtol=rtol, atol=atol, max_steps=max_steps)
     args = jax.lax.stop_gradient((params, radius, speed))
@@ -73,14 +74,20 @@ def _equilibrium(params: Params, radius, speed, *, model, method, rtol, atol, ma
     robust = jax.vmap(functools.partial(_find_root_one, **options), in_axes=axes)
     if method != "newton":
         return robust(*args)
+    plain_steps = min(max_steps, _FAST_STEPS)
+    if "plain" not in stages:  # the cases the plain pass (its whole budget spent) left
+        x, stats = robust(*args)
+        return x, stats._replace(iterations=stats.iterations + plain_steps)
     p, radius, speed = args
     curvature = 1.0 / radius
     x_scale, r_scale = _scales(p)
     x, fast = newton_batch(lambda x: residual(x, p, radius, speed, model), _starts(p, curvature)[0],
                            x_scale=x_scale, r_scale=r_scale, contact_state=lambda x: contact_state(x, p, curvature),
-                           rtol=rtol, atol=atol, max_steps=min(max_steps, _FAST_STEPS))
+                           rtol=rtol, atol=atol, max_steps=plain_steps)
     stats = RootStats(jnp.where(fast.converged, Status.CONVERGED, Status.MAX_STEPS).astype(jnp.int32),
                       fast.iterations, fast.residual_norm, fast.step_norm)
+    if "rescue" not in stages:
+        return x.T, stats
     n = radius.shape[0]
     size = min(n, _RESCUE_SIZE)
 
@@ -121,13 +128,40 @@ def _solution_one(x, stats, params: Params, radius, speed, *, model) -> Solution
     return make_solution(x, stats, params, 1.0 / radius, speed)
 
 
-def _solve_flat(params, radius, speed, *, model, method, rtol, atol, max_steps):
-    """The kernel: `radius` and `speed` (batch,), each parameter (batch,) or a scalar shared by the batch
-    (`_batching` jits, chunks and shards it)."""
-    x, stats = _equilibrium(params, radius, speed, model=model, method=method, rtol=rtol, atol=atol,
-                            max_steps=max_steps)
-    one = functools.partial(_solution_one, model=model)
+def _kernel(params, radius, speed, *, stages, **options) -> Solution:
+    x, stats = _equilibrium(params, radius, speed, stages=stages, **options)
+    one = functools.partial(_solution_one, model=options["model"])
     return jax.vmap(one, in_axes=(0, 0, *_batch_axes((params, radius, speed))))(x, stats, params, radius, speed)
+
+
+def _solve_flat(params, radius, speed, **options) -> Solution:
+    """The kernel: `radius` and `speed` (batch,), each parameter (batch,) or a scalar shared by the batch
+    (`_batching` jits, chunks and shards it); both stages of `_equilibrium` in one program."""
+    return _kernel(params, radius, speed, stages=("plain", "rescue"), **options)
+
+
+def _solve_plain(params, radius, speed, **options) -> Solution:
+    """The plain Newton pass alone: a case it leaves is reported `MAX_STEPS` (and `_RESCUE` takes it)."""
+    return _kernel(params, radius, speed, stages=("plain",), **options)
+
+
+def _solve_rescue(params, radius, speed, **options) -> Solution:
+    """The globalised solver for cases the plain pass left (its iterations counted in)."""
+    return _kernel(params, radius, speed, stages=("rescue",), **options)
+
+
+def _left_by_plain_pass(solution: Solution):
+    return solution.status == Status.MAX_STEPS
+
+
+_RESCUE = Fallback(_solve_rescue, _left_by_plain_pass, _solve_flat, _RESCUE_SIZE)
+"""The two stages as `_batching` runs them outside transformations: the plain pass over every chunk, then the
+globalised solver compiled (and run) only for chunks with cases the plain pass left."""
+
+
+def kernel_for(method: str):
+    """The kernel and fallback that `solve` and `sweep` give `_batching` for `method`."""
+    return (_solve_plain, _RESCUE) if method == "newton" else (_solve_flat, None)
 
 
 def _check_operating_point(radius, speed):
@@ -208,6 +242,7 @@ def solve(params: Params | None = None, radius=280.0, speed=13.0, *, model: str 
     flat_params = jax.tree_util.tree_unflatten(treedef, flat[:-2])
     if creep_coefficients == "hertz-kalker":
         flat_params = contact_parameters(flat_params)
-    out = map_batch(_solve_flat, (flat_params, flat[-2], flat[-1]),
+    kernel, fallback = kernel_for(method)
+    out = map_batch(kernel, (flat_params, flat[-2], flat[-1]), fallback=fallback,
                     static=dict(model=model, method=method, rtol=rtol, atol=atol, max_steps=max_steps))
     return jax.tree_util.tree_map(lambda v: v.reshape(shape + v.shape[1:]), out)

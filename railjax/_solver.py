@@ -246,7 +246,7 @@ def _drive(config: _Config, cases, unpack):
 
     def iterate(slots, data, active):
         size = active.shape[0]
-        n_search = max(size // 8, 1)
+        n_search = min(size, max(size // 8, 64))
         dz, step, converged, trial = jax.vmap(lambda s, d: _propose(config, s, unpack(d)))(slots, data)
         residual = jax.vmap(lambda z, d: _case_functions(config, unpack(d))[0](z))
         jacobian = jax.vmap(lambda z, d: _case_functions(config, unpack(d))[1](z))
@@ -266,7 +266,8 @@ def _drive(config: _Config, cases, unpack):
 
         # Backtracking (halving) for the rejected steps: residuals only, and only for those slots, gathered into
         # a buffer of n_search entries, so that a few long searches do not make the whole batch wait. Rejected
-        # slots beyond the buffer (rare) stay where they are this iteration and try again.
+        # slots beyond the buffer (rare) stay where they are this iteration and try again; that round does not
+        # count as an iteration of theirs, so that a case's iterations do not depend on its neighbours.
         rejected = active & ~converged & ~accepted
         (picked,) = jnp.nonzero(rejected, size=n_search, fill_value=size)
         row = jnp.minimum(picked, size - 1)
@@ -296,7 +297,8 @@ def _drive(config: _Config, cases, unpack):
         z_t = jnp.where(accepted[:, None], trial, slots.z + t[:, None] * dz)
         finite = jnp.all(jnp.isfinite(z_t), -1) & jnp.all(jnp.isfinite(r_t), -1)
         last = slots.start + 1 >= config.n_starts
-        give_up = ~converged & (~finite | ~found | (slots.steps_in_start + 1 >= per_start))
+        taken = (~waiting).astype(jnp.int32)  # 0 for a slot that waited for the line-search buffer
+        give_up = ~converged & (~finite | ~found | (slots.steps_in_start + taken >= per_start))
         restart = give_up & ~last
         if config.method == "newton":
             J_t = jnp.where(waiting[:, None, None], slots.J, J_new)
@@ -306,7 +308,7 @@ def _drive(config: _Config, cases, unpack):
         # A converged case keeps its point (and retires); the others move to z_t or begin their next start.
         new = _Slot(z=jnp.where(converged[:, None], slots.z, z_t), r=jnp.where(converged[:, None], slots.r, r_t),
                     J=J_t, need_jac=backtracked & ~waiting if config.method == "newton" else jnp.zeros_like(converged),
-                    start=slots.start, steps_in_start=slots.steps_in_start + 1, iterations=slots.iterations + 1,
+                    start=slots.start, steps_in_start=slots.steps_in_start + taken, iterations=slots.iterations + taken,
                     step=step, status=status.astype(jnp.int32))
         if config.n_starts > 1:
             following = jnp.minimum(slots.start + 1, config.n_starts - 1)

@@ -12,7 +12,7 @@ from ._batching import map_cases
 from ._contact_mechanics import contact_parameters
 from ._params import PARAMETERS, Params, check_params, check_vehicle, parameter_info
 from ._solution import Solution
-from ._solve import _TOLERANCE, _check_operating_point, _check_options, _solve_flat, solve
+from ._solve import _TOLERANCE, _check_operating_point, _check_options, kernel_for, solve
 
 OPERATING_POINT = {"radius": ("m", "curve radius Rc (inf: straight track)"), "speed": ("m/s", "vehicle speed V")}
 """The inputs of a case besides the `Params` fields: name -> (unit, meaning)."""
@@ -170,7 +170,8 @@ def sweep(params: Params | None = None, *, radius=280.0, speed=13.0, model: str 
     rtol = _TOLERANCE["float64"] if rtol is None else rtol  # the defaults of `railjax.solve` in float64
     atol = _TOLERANCE["float64"] if atol is None else atol
     static = dict(model=model, method=method, rtol=rtol, atol=atol, max_steps=max_steps)
-    flat = map_cases(_solve_flat, cases, int(np.prod(shape)), static=static, chunk_size=chunk_size,
+    kernel, fallback = kernel_for(method)
+    flat = map_cases(kernel, cases, int(np.prod(shape)), static=static, chunk_size=chunk_size, fallback=fallback,
                      select=functools.partial(_keep, names=keep), client=client, progress=progress)
     solution = Solution(**{name: None if (v := getattr(flat, name)) is None else v.reshape(shape + v.shape[1:])
                            for name in OUTPUTS})

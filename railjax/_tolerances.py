@@ -32,7 +32,7 @@ import numpy as np
 from jax.scipy.special import ndtr, ndtri
 
 from ._io import read_toml
-from ._params import PARAMETERS, Params, _out_of_range, accepted_range, parameter_info
+from ._params import PARAMETERS, Params, accepted_range, out_of_range, parameter_info
 
 __all__ = ["Tolerance", "read_tolerances", "default_tolerances", "BoundTolerances", "bind"]
 
@@ -181,7 +181,7 @@ def _describe(name: str, tol: Tolerance, nominal: float) -> tuple[np.ndarray, fl
         theta, lo, hi = (tol.low, tol.high, 0.0, 0.0), tol.low, tol.high
         mean, std = (lo + hi) / 2, (hi - lo) / math.sqrt(12)
     info = parameter_info(name)
-    if _out_of_range(np.array([lo, hi]), info).any():
+    if out_of_range(np.array([lo, hi]), info).any():
         reach = (f"reaches [{lo:g}, {hi:g}] within {TAIL_SIGMAS:g} standard deviations"
                  if tol.dist in ("normal", "lognormal") else f"spans [{lo:g}, {hi:g}]")
         hint = "; use truncnormal with low/high inside it" if tol.dist in ("normal", "lognormal") else ""

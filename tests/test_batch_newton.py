@@ -1,5 +1,6 @@
 """The batch-last plain Newton pass (railjax._batch_newton) and the rescue of the cases it leaves (railjax._solve)."""
 
+import dataclasses
 import functools
 
 import jax
@@ -9,7 +10,7 @@ import pytest
 from test_solver import batch, solve_case, unknowns, wide_sample
 
 import railjax
-from railjax import _solve
+from railjax import _batching, _solve
 from railjax._batch_newton import newton_batch
 from railjax._solution import contact_state
 from railjax._solve import _scales, _starts
@@ -86,3 +87,23 @@ def test_a_shared_parameter_gives_the_numbers_of_its_broadcast_copy():
     for f in ("q", "flange_forces", "derailment_force", "creep_force"):
         ref = np.asarray(getattr(copied, f))
         np.testing.assert_allclose(getattr(shared, f), ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(ref)), err_msg=f)
+
+
+def test_outside_transformations_the_rescue_is_a_second_program(monkeypatch, sample):
+    """`solve` runs the plain pass over every chunk and gives the globalised solver only the cases it left,
+    16 at a time here; the answers are those of the one-program kernel."""
+    params, radius, speed = sample
+    x_alone, alone = jax.jit(jax.vmap(functools.partial(solve_case, max_steps=100)))(params, radius, speed)
+    monkeypatch.setattr(_solve, "_FAST_STEPS", 1)
+    monkeypatch.setattr(_solve, "_RESCUE", dataclasses.replace(_solve._RESCUE, size=16))
+    _batching._compiled.cache_clear()  # programs compiled with the real plain-pass budget
+    try:
+        rescued = railjax.solve(params, radius, speed)
+    finally:
+        _batching._compiled.cache_clear()
+    np.testing.assert_array_equal(rescued.status, alone.status)
+    np.testing.assert_array_equal(rescued.iterations, np.asarray(alone.iterations) + 1)
+    ok = np.asarray(rescued.converged)
+    x_scale = np.asarray(jax.vmap(lambda p: _scales(p)[0])(params))
+    np.testing.assert_allclose(unknowns(rescued)[ok] / x_scale[ok], np.asarray(x_alone)[ok] / x_scale[ok],
+                               atol=1e-8)

@@ -12,7 +12,7 @@ import scipy.stats
 
 import railjax
 from railjax._monte_carlo import OUTPUTS, PERCENTILES, evaluate, wilson_interval
-from railjax._params import _out_of_range, parameter_info
+from railjax._params import out_of_range, parameter_info
 from railjax._quantiles import ALPHA
 from railjax._sampling import points
 from railjax._tolerances import bind, default_tolerances, values
@@ -30,7 +30,7 @@ def plain_loop(samples, seed, radius=280.0, speed=13.0, method="mc"):
     """The same samples drawn and solved directly by `railjax.solve` (default iteration cap), 256 at a time."""
     bound = bind(default_tolerances(), P)
     x = np.asarray(values(bound, points(method, seed, 0, samples, bound.dim)))
-    in_range = ~np.any([_out_of_range(x[:, j], parameter_info(n)) for j, n in enumerate(bound.names)], axis=0)
+    in_range = ~np.any([out_of_range(x[:, j], parameter_info(n)) for j, n in enumerate(bound.names)], axis=0)
     parts = [railjax.solve(P.replace(**{n: x[lo:lo + 256, j] for j, n in enumerate(bound.names)}), radius, speed)
              for lo in range(0, samples, 256)]
     out = {k: np.concatenate([np.asarray(getattr(s, k)) for s in parts]) for k in (*OUTPUTS, "converged", "safe")}

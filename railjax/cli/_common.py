@@ -61,3 +61,22 @@ def jsonable(tree):
 
 def dump_json(obj) -> str:
     return json.dumps(obj, indent=2, allow_nan=False)
+
+
+VALUES = "a number, START:STOP:NUM (NUM values from START to STOP) or a comma list a,b,c"
+
+
+def parse_values(option: str, text: str):
+    """A float, or a 1-d array from `START:STOP:NUM` or `a,b,c`."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            start, stop, num = text.split(":")
+            if not num.strip().isdigit() or int(num) < 1:
+                raise ValueError
+            return np.linspace(float(start), float(stop), int(num))
+        if "," in text:
+            return np.array([float(v) for v in text.split(",")])
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{option} expects {VALUES}; got {text!r}") from None

@@ -7,14 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .._batching import _ProgressBar
+from .._batching import ProgressBar
 from .._monte_carlo import OUTPUTS, PERCENTILES, monte_carlo
 from .._plot_mc import plot_monte_carlo
 from .._sampling import METHODS
 from .._sensitivity import SENSITIVITY_OUTPUTS, sensitivity
 from .._tolerances import read_tolerances
-from ._common import add_params_options, dump_json, params_from_args
-from ._sweep import parse_values
+from ._common import add_params_options, dump_json, params_from_args, parse_values
 
 _PLOT_FORMATS = (".png", ".pdf", ".svg")
 _SYMBOLS = {"derailment_force": "F", "creep_force": "R"}
@@ -124,7 +123,7 @@ def run(args) -> int:
     radius, speed = parse_values("--radius", args.radius), parse_values("--speed", args.speed)
     if np.ndim(radius) and np.ndim(speed):
         radius = radius[:, None]  # every radius with every speed
-    bar = _ProgressBar(args.samples, not args.quiet and sys.stderr.isatty())
+    bar = ProgressBar(args.samples, not args.quiet and sys.stderr.isatty())
     try:
         result = monte_carlo(params, tolerances, args.samples, radius, speed, seed=args.seed,
                              chunk_size=args.chunk_size, method=args.method, model=args.model, out=args.out,

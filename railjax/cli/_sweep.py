@@ -10,15 +10,14 @@ from .._params import Params
 from .._plot_sweep import plot_sweep
 from .._sweep import sweep
 from .._tables import FORMATS, write_sweep
-from ._common import add_params_options, parse_assignment
+from ._common import VALUES, add_params_options, parse_assignment, parse_values
 
 _PLOT_FORMATS = (".png", ".pdf", ".svg")
-_VALUES = "a number, START:STOP:NUM (NUM values from START to STOP) or a comma list a,b,c"
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("sweep", help="solve a grid of operating points and designs; write a table and a chart",
-                       description=f"Each of --radius, --speed and --set NAME=VALUES takes {_VALUES}. Every "
+                       description=f"Each of --radius, --speed and --set NAME=VALUES takes {VALUES}. Every "
                        "combination is solved; the table has one row per case.")
     p.add_argument("--radius", default="280", metavar="VALUES", help="curve radii Rc in m (default 280)")
     p.add_argument("--speed", default="13", metavar="VALUES", help="speeds V in m/s (default 13)")
@@ -30,22 +29,6 @@ def add_parser(sub) -> None:
     p.add_argument("--chunk-size", type=int, metavar="N", help="cases per compiled call (bounds memory)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(run=run)
-
-
-def parse_values(option: str, text: str):
-    """A float, or a 1-d array from `START:STOP:NUM` or `a,b,c`."""
-    text = text.strip()
-    try:
-        if ":" in text:
-            start, stop, num = text.split(":")
-            if not num.strip().isdigit() or int(num) < 1:
-                raise ValueError
-            return np.linspace(float(start), float(stop), int(num))
-        if "," in text:
-            return np.array([float(v) for v in text.split(",")])
-        return float(text)
-    except ValueError:
-        raise ValueError(f"{option} expects {_VALUES}; got {text!r}") from None
 
 
 def _check_target(option: str, path: str, formats) -> None:
