@@ -41,7 +41,7 @@ def _plain_pass(params, radius, speed):
     x_scale, r_scale = _scales(params)
     return newton_batch(lambda x: railjax.residual(x, params, radius, speed), _starts(params, curvature)[0],
                         x_scale=x_scale, r_scale=r_scale, contact_state=lambda x: contact_state(x, params, curvature),
-                        rtol=1e-10, atol=1e-10, max_steps=_solve._FAST_STEPS)
+                        rtol=1e-10, atol=1e-10, max_steps=_solve._PLAIN_STEPS)
 
 
 def test_plain_newton_pass_agrees_with_the_globalised_solver(sample):
@@ -57,7 +57,7 @@ def test_plain_newton_pass_agrees_with_the_globalised_solver(sample):
     x_scale = np.asarray(jax.vmap(lambda p: _scales(p)[0])(params))
     np.testing.assert_allclose(np.asarray(x).T[fast] / x_scale[fast], np.asarray(x_ref)[fast] / x_scale[fast],
                                atol=1e-8)
-    assert np.all(np.asarray(stats.iterations)[~fast] == _solve._FAST_STEPS)
+    assert np.all(np.asarray(stats.iterations)[~fast] == _solve._PLAIN_STEPS)
 
 
 def test_cases_the_plain_pass_leaves_are_rescued(monkeypatch, sample):
@@ -65,7 +65,7 @@ def test_cases_the_plain_pass_leaves_are_rescued(monkeypatch, sample):
     16 at a time, and gives the normal solve's answers, one more iteration each."""
     params, radius, speed = sample
     normal = jax.jit(functools.partial(_solve._solve_flat, **STATIC))(params, radius, speed)
-    monkeypatch.setattr(_solve, "_FAST_STEPS", 1)
+    monkeypatch.setattr(_solve, "_PLAIN_STEPS", 1)
     monkeypatch.setattr(_solve, "_RESCUE_SIZE", 16)
     rescued = jax.jit(functools.partial(_solve._solve_flat, **STATIC))(params, radius, speed)
     x_alone, alone = jax.jit(jax.vmap(functools.partial(solve_case, max_steps=100)))(params, radius, speed)
@@ -94,7 +94,7 @@ def test_outside_transformations_the_rescue_is_a_second_program(monkeypatch, sam
     16 at a time here; the answers are those of the one-program kernel."""
     params, radius, speed = sample
     x_alone, alone = jax.jit(jax.vmap(functools.partial(solve_case, max_steps=100)))(params, radius, speed)
-    monkeypatch.setattr(_solve, "_FAST_STEPS", 1)
+    monkeypatch.setattr(_solve, "_PLAIN_STEPS", 1)
     monkeypatch.setattr(_solve, "_RESCUE", dataclasses.replace(_solve._RESCUE, size=16))
     _batching._compiled.cache_clear()  # programs compiled with the real plain-pass budget
     try:
