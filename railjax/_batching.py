@@ -10,6 +10,7 @@ module level) so that Dask workers unpickle the same function and reuse their co
 import dataclasses
 import functools
 import itertools
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -52,28 +53,90 @@ def bucket_size(n: int, chunk_size: int) -> int:
 
 
 @functools.cache
-def _compiled(fn, static: tuple, devices: tuple | None, treedef, batched: tuple[bool, ...]):
-    """`fn` with its static options as a jitted function of the flattened arguments (`treedef`), of which those
-    marked in `batched` carry the batch and the others are shared by every case. Over several devices each runs
-    the kernel on its own slice of the batch (`shard_map`), so no device waits for another's Newton loop and no
-    collective is needed."""
+def _traced(fn, static: tuple):
+    """`fn` with its static options, jitted, for the plain call under a JAX transformation."""
+    return jax.jit(functools.partial(fn, **dict(static)))
 
-    def f(*leaves):
-        return fn(*jax.tree_util.tree_unflatten(treedef, leaves), **dict(static))
+
+def _packable(leaf) -> bool:
+    return not jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.extended)  # PRNG keys travel as they are
+
+
+def _signature(leaves, batched) -> tuple:
+    """Per leaf: whether it carries the batch, its dtype (None: not packed) and its shape per case."""
+    return tuple((b, np.dtype(v.dtype).str if _packable(v) else None, tuple(np.shape(v)[1:] if b else np.shape(v)))
+                 for v, b in zip(leaves, batched, strict=True))
+
+
+def _groups(signature) -> dict:
+    """Leaf indices by (batched, dtype): each group travels as one array, the unpackable leaves (key None) alone."""
+    groups = {}
+    for i, (b, dtype, _) in enumerate(signature):
+        groups.setdefault((b, dtype) if dtype is not None else ("alone", i), []).append(i)
+    return groups
+
+
+def _pack(arrays, batched: bool, module=np):
+    """Arrays of one dtype as one: (cases, columns) when they carry the batch, else (columns,)."""
+    if batched:
+        return module.concatenate([module.reshape(a, (a.shape[0], -1)) for a in arrays], axis=1)
+    return module.stack([module.reshape(a, ()) for a in arrays])
+
+
+def _unpack(pack, tails, batched: bool):
+    """The arrays of `_pack`, given their shapes per case."""
+    out, col = [], 0
+    for tail in tails:
+        width = math.prod(tail)
+        part = pack[:, col:col + width] if batched else pack[col]
+        out.append(part.reshape((pack.shape[0], *tail)) if batched else part)
+        col += width
+    return out
+
+
+@functools.cache
+def _compiled(fn, static: tuple, devices: tuple | None, treedef, signature: tuple):
+    """`fn` with its static options as a jitted program of the packed arguments (`_call`), and the layout of its
+    packed outputs (filled when it is first traced). Arguments and outputs travel as one array per dtype (and
+    per batched or shared), so that a call costs a few transfers instead of one per leaf. Over several devices
+    each runs the kernel on its own slice of the batch (`shard_map`), so no device waits for another's Newton
+    loop and no collective is needed."""
+    groups = _groups(signature)
+    layout = {}
+
+    def f(*packs):
+        leaves = [None] * len(signature)
+        for (kind, _), index, pack in zip(groups, groups.values(), packs, strict=True):
+            if kind == "alone":
+                leaves[index[0]] = pack
+            else:
+                parts = _unpack(pack, [signature[i][2] for i in index], kind)
+                for i, part in zip(index, parts, strict=True):
+                    leaves[i] = part
+        out = fn(*jax.tree_util.tree_unflatten(treedef, leaves), **dict(static))
+        flat, tree = jax.tree_util.tree_flatten(out)
+        by_dtype = {}
+        for i, v in enumerate(flat):
+            by_dtype.setdefault(np.dtype(v.dtype).str, []).append(i)
+        layout.update(tree=tree, groups=[(index, [flat[i].shape[1:] for i in index]) for index in by_dtype.values()],
+                      n=len(flat))
+        return tuple(_pack([flat[i] for i in index], True, jnp) for index in by_dtype.values())
 
     if devices is not None:
         mesh = Mesh(np.array(devices), ("batch",))
-        specs = tuple(PartitionSpec("batch") if b else PartitionSpec() for b in batched)
+        specs = tuple(PartitionSpec("batch") if signature[index[0]][0] else PartitionSpec()
+                      for index in groups.values())
         # The loop carries of a vmapped while_loop start out unbatched; the per-shard computation is purely
         # elementwise over the batch, so the varying-manual-axes check has nothing to protect here.
         f = jax.shard_map(f, mesh=mesh, in_specs=specs, out_specs=PartitionSpec("batch"), check_vma=False)
-    return jax.jit(f)
+    return jax.jit(f), layout
 
 
-def _local_program(fn, static: tuple, treedef, batched: tuple[bool, ...]):
-    """The compiled kernel for this process's local devices, and the multiple the batch must be padded to."""
+def _local_program(fn, static: tuple, treedef, signature: tuple):
+    """The compiled kernel for this process's local devices with its output layout, and the multiple the batch
+    must be padded to."""
     devices = tuple(jax.local_devices())
-    return _compiled(fn, static, devices if len(devices) > 1 else None, treedef, batched), len(devices)
+    return _compiled(fn, static, devices if len(devices) > 1 else None, treedef, signature), len(devices)
 
 
 def _flatten(args):
@@ -90,10 +153,29 @@ def _pad(leaf, size: int):
 
 
 def _call(fn, static: tuple, args, size: int):
-    """The kernel on one chunk of `args` (at most `size` cases), padded to `size`; outputs with the padding."""
+    """Start the kernel on one chunk of `args` (at most `size` cases), padded to `size`; returns a function that
+    waits for it and gives the outputs in host memory (with the padding)."""
     leaves, batched, treedef = _flatten(args)
-    program, _ = _local_program(fn, static, treedef, batched)
-    return program(*(_pad(v, size) if b else v for v, b in zip(leaves, batched, strict=True)))
+    signature = _signature(leaves, batched)
+    (program, layout), _ = _local_program(fn, static, treedef, signature)
+    packs = []
+    for (kind, _), index in _groups(signature).items():
+        if kind == "alone":
+            v = leaves[index[0]]
+            packs.append(_pad(v, size) if batched[index[0]] else v)
+        else:
+            pack = _pack([np.asarray(leaves[i]) for i in index], kind)
+            packs.append(_pad(pack, size) if kind else pack)
+    out = program(*packs)
+
+    def fetch():
+        flat = [None] * layout["n"]
+        for (index, tails), pack in zip(layout["groups"], out, strict=True):
+            for i, part in zip(index, _unpack(np.asarray(pack), tails, True), strict=True):
+                flat[i] = part
+        return jax.tree_util.tree_unflatten(layout["tree"], flat)
+
+    return fetch
 
 
 def _round_up(n: int, multiple: int) -> int:
@@ -104,7 +186,7 @@ def _round_up(n: int, multiple: int) -> int:
 class Fallback:
     """A second kernel for the cases that the first leaves unsolved.
 
-    `needs(outputs)` marks them (on the device, before any `select`); `fn` (same arguments and static options as
+    `needs(outputs)` marks them (on the host, before any `select`); `fn` (same arguments and static options as
     the first kernel) solves them, gathered from their chunk `size` at a time, so that it has one compiled
     program and is compiled only if some case needs it; `combined` does both in one program, for use under a JAX
     transformation, where the host cannot step in between. All three are module-level functions (they pickle by
@@ -128,8 +210,7 @@ def map_batch(fn, args: tuple, *, static: dict, chunk_size: int | None = None, f
     leaves, batched, treedef = _flatten(args)
     n = next(v.shape[0] for v, b in zip(leaves, batched, strict=True) if b)
     if any(isinstance(v, jax.core.Tracer) for v in leaves) or n == 0:
-        kernel = fn if fallback is None else fallback.combined
-        return _compiled(kernel, tuple(sorted(static.items())), None, treedef, batched)(*leaves)
+        return _traced(fn if fallback is None else fallback.combined, tuple(sorted(static.items())))(*args)
     # Host views of the batched inputs: slicing a chunk out of them costs no dispatch, and the outputs gathered
     # on the host need no collective between devices.
     host = tuple(np.asarray(v) if b else v for v, b in zip(leaves, batched, strict=True))
@@ -168,29 +249,27 @@ class _ChunkTask:
         return out if self.select is None else self.select(out)
 
     def dispatch(self, lo: int):
-        """Start the chunk at case `lo` (asynchronously) and return what `fetch` needs: its span, its inputs, the
-        cases marked for the fallback and the (selected) device outputs."""
+        """Start the chunk at case `lo` (asynchronously) and return what `fetch` needs: its span, its inputs and
+        the function that waits for its outputs."""
         hi = min(lo + self.step, self.n)
         inputs = self.make_inputs(lo, hi)
-        out = _call(self.fn, self.static, inputs, _round_up(self.step, jax.local_device_count()))
-        marked = None if self.fallback is None else self.fallback.needs(out)
-        return lo, hi, inputs, marked, self._selected(out)
+        return lo, hi, inputs, _call(self.fn, self.static, inputs, _round_up(self.step, jax.local_device_count()))
 
     def fetch(self, started) -> tuple[int, Any]:
-        """Wait for a dispatched chunk; its outputs in host memory, padding removed, with the cases marked for
-        the fallback solved by it."""
-        lo, hi, inputs, marked, out = started
-        out = jax.tree_util.tree_map(lambda a: np.asarray(a)[: hi - lo], out)
-        index = [] if marked is None else np.flatnonzero(np.asarray(marked)[: hi - lo])
+        """Wait for a dispatched chunk; its (selected) outputs in host memory, padding removed, with the cases
+        that the fallback is for solved by it."""
+        lo, hi, inputs, wait = started
+        out = wait()
+        index = [] if self.fallback is None else np.flatnonzero(np.asarray(self.fallback.needs(out))[: hi - lo])
+        out = jax.tree_util.tree_map(lambda a: a[: hi - lo], self._selected(out))
         if len(index):
             out = jax.tree_util.tree_map(np.array, out)  # writable copies
             size = _round_up(self.fallback.size, jax.local_device_count())
             for k in range(0, len(index), self.fallback.size):
                 part = index[k:k + self.fallback.size]
                 picked = jax.tree_util.tree_map(lambda a, part=part: a[part] if np.ndim(a) else a, inputs)
-                new = self._selected(_call(self.fallback.fn, self.static, picked, size))
-                jax.tree_util.tree_map(lambda o, v, part=part: o.__setitem__(part, np.asarray(v)[: len(part)]),
-                                       out, new)
+                new = self._selected(_call(self.fallback.fn, self.static, picked, size)())
+                jax.tree_util.tree_map(lambda o, v, part=part: o.__setitem__(part, v[: len(part)]), out, new)
         return lo, out
 
     def __call__(self, lo: int, hi: int) -> tuple[int, Any]:

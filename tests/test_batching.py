@@ -73,8 +73,8 @@ def test_bucket_sizes_are_few_and_waste_at_most_half():
 
 
 def test_a_new_batch_size_of_the_same_order_does_not_recompile():
-    _, batched, treedef = _batching._flatten((np.zeros(9),))
-    program = _batching._compiled(_affine, (("scale", 2.0),), None, treedef, batched)
+    leaves, batched, treedef = _batching._flatten((np.zeros(9),))
+    program, _ = _batching._compiled(_affine, (("scale", 2.0),), None, treedef, _batching._signature(leaves, batched))
     before = program._cache_size()
     for n in (9, 12, 16):
         x = np.arange(n, dtype=float)
@@ -124,8 +124,8 @@ def test_sharded_over_two_cpu_devices_matches_one_device(tmp_path, cases, one_by
         import jax, numpy as np, railjax
         from railjax import _batching, _solve
         assert jax.local_device_count() == 2, jax.devices()
-        _, batched, treedef = _batching._flatten((np.zeros(8),))
-        assert _batching._local_program(_solve._solve_flat, (), treedef, batched)[1] == 2
+        leaves, batched, treedef = _batching._flatten((np.zeros(8),))
+        assert _batching._local_program(_solve._solve_flat, (), treedef, _batching._signature(leaves, batched))[1] == 2
         data = np.load(sys.argv[1])
         sol = railjax.solve(radius=data["radius"], speed=data["speed"])
         np.savez(sys.argv[2], **{{f: np.asarray(getattr(sol, f)) for f in {FIELDS!r}}})

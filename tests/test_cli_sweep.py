@@ -27,8 +27,9 @@ def test_ranges_and_lists_make_a_grid_with_one_row_per_case(tmp_path, capsys):
         rows = list(csv.DictReader(f))
     assert len(rows) == 8
     assert sorted({float(r["speed [m/s]"]) for r in rows}) == [10.0, 20.0]
-    ref = railjax.solve(railjax.Params().replace(friction=0.3, cant=0.05), radius=400.0, speed=20.0)
-    assert float(rows[-1]["derailment_force [N]"]) == float(ref.derailment_force)
+    # The same inputs in the same form (friction varying, cant shared) as in the sweep: the same bits.
+    ref = railjax.solve(railjax.Params().replace(friction=np.array([0.2, 0.3]), cant=0.05), radius=400.0, speed=20.0)
+    assert float(rows[-1]["derailment_force [N]"]) == float(ref.derailment_force[1])
     assert rows[-1]["converged"] == "true"
 
 
