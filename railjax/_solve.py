@@ -214,7 +214,7 @@ def solve(params: Params | None = None, radius=280.0, speed=13.0, *, model: str 
       (`railjax._solver.find_root`).
     - `creep_coefficients`: `"table"` (c11, c22, c23 and conicity as given in `params`) or `"hertz-kalker"`
       (derived from geometry, load and material by `railjax.contact_parameters`, issue 7).
-    - `dtype`: `"float64"` or `"float32"` (about 1.7× the throughput; F and R within about 1e-5 W of float64,
+    - `dtype`: `"float64"` or `"float32"` (about 2× the throughput; F and R within about 2e-5 W of float64,
       benchmarks/README.md).
 
     **Returns:** a `railjax.Solution` whose fields have the broadcast batch shape in front. Differentiable with
