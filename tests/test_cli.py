@@ -1,8 +1,10 @@
 """The command line: solve, validate, params, and its error handling."""
 
 import json
+import os
 import subprocess
 import sys
+import textwrap
 
 import pytest
 
@@ -109,3 +111,22 @@ def test_console_script_entry_point():
     proc = subprocess.run([sys.executable, "-c", "import sys; from railjax.cli import main; sys.exit(main())",
                            "solve", "--radius", "-1"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "radius" in proc.stderr
+
+
+def test_the_command_line_uses_every_core_and_a_compilation_cache(tmp_path):
+    """Before JAX starts, the CLI asks for one CPU device per core and points the compilation cache at
+    RAILJAX_CACHE_DIR; a device count already in XLA_FLAGS is left as it is."""
+    script = textwrap.dedent("""
+        import os, jax
+        from railjax.cli import _configure_jax
+        _configure_jax()
+        print(jax.local_device_count(), len(os.sched_getaffinity(0)), jax.config.jax_compilation_cache_dir)
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env.update(JAX_PLATFORMS="cpu", RAILJAX_CACHE_DIR=str(tmp_path / "cache"))
+    run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    devices, cores, cache = run.stdout.split()
+    assert devices == cores and cache == str(tmp_path / "cache")
+    env.update(XLA_FLAGS="--xla_force_host_platform_device_count=3", RAILJAX_CACHE_DIR="off")
+    run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+    assert run.stdout.split()[0] == "3" and run.stdout.split()[2] == "None"
