@@ -28,7 +28,6 @@ import os
 import platform
 import resource
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -61,6 +60,7 @@ import optimistix as optx  # noqa: E402
 import scipy.optimize  # noqa: E402
 
 import railjax  # noqa: E402
+from railjax._io import atomic_open, atomic_write  # noqa: E402
 
 P = railjax.Params()
 
@@ -193,17 +193,6 @@ def flops_per_iteration(c, n=2048):
     return analysis["flops"] / n
 
 
-def atomic_write_text(path: Path, text: str):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def plot(path: Path):
     """Cases per second against batch size, from the full (not --quick) records present."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
@@ -222,18 +211,12 @@ def plot(path: Path):
     ax.text(1.2e2, 1.15e6, "target 10⁶ cases/s", fontsize=8, alpha=0.6)
     ax.set_xlabel("batch size [cases]")
     ax.set_ylabel("cases per second (wall)")
-    ax.set_title("railjax.solve throughput, 2 shared CPU cores", fontsize=10)
+    ax.set_title("railjax.solve throughput, 2 CPU cores", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, dpi=100, format="png")
     plt.close(fig)
 
 
@@ -300,7 +283,7 @@ def main():
     )
     RESULTS.mkdir(exist_ok=True)
     name = f"throughput-{len(jax.devices())}dev{'-quick' if quick else ''}.json"
-    atomic_write_text(RESULTS / name, json.dumps(record, indent=1) + "\n")
+    atomic_write(RESULTS / name, json.dumps(record, indent=1) + "\n")
     if not quick:
         plot(RESULTS / "throughput.png")
     r = record["ratios"]

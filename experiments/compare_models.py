@@ -6,9 +6,7 @@ experiments/out/compare_models.json (the numbers quoted in docs/model.md, "The c
 """
 
 import json
-import os
 import pathlib
-import tempfile
 
 import matplotlib
 
@@ -17,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import railjax  # noqa: E402
+from railjax._io import atomic_open, atomic_write  # noqa: E402
 
 OUT = pathlib.Path(__file__).parent / "out"
 MODELS = ("paper", "consistent")
@@ -25,19 +24,6 @@ SPEEDS = np.linspace(5.0, 25.0, 41)  # m/s, at 280 m (Table 2)
 RADII = np.geomspace(150.0, 1000.0, 41)  # m, at 13 m/s (Sect. 5.2)
 GRID_RADII = np.array([150.0, 200.0, 280.0, 400.0, 600.0, 800.0, 1000.0, np.inf])
 GRID_SPEEDS = np.linspace(5.0, 25.0, 9)
-
-
-def atomic(path, write):
-    """Write through a temporary file in the same folder, then rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def curves(params, radius, speed):
@@ -69,7 +55,8 @@ def plot_forces(by_speed, by_radius, path):
     axes[1, 0].set_ylabel("creep force R (kN)")
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
-    atomic(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, dpi=100, format="png")
     plt.close(fig)
 
 
@@ -88,7 +75,8 @@ def plot_balance(by_speed, path):
     axes[0].set_ylabel("lateral force on one bogie's wheelsets (kN)")
     axes[1].legend(fontsize=7)
     fig.tight_layout()
-    atomic(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, dpi=100, format="png")
     plt.close(fig)
 
 
@@ -127,7 +115,7 @@ def main():
                     for m in MODELS},
         "grid": grid_convergence(p),
     }
-    atomic(OUT / "compare_models.json", lambda tmp: pathlib.Path(tmp).write_text(json.dumps(summary, indent=1)))
+    atomic_write(OUT / "compare_models.json", json.dumps(summary, indent=1))
     for m in MODELS:
         t = summary["table3"][m]
         print(f"{m:10s} Table 3 point: F = {t['derailment_force_N'] / 1e3:.2f} kN, R = {t['creep_force_N'] / 1e3:.2f}"

@@ -21,9 +21,7 @@ enumeration, which says whether a solution exists there and which contact state 
 import argparse
 import itertools
 import json
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -35,6 +33,7 @@ import numpy as np
 import scipy.optimize
 
 import railjax
+from railjax._io import atomic_open, atomic_write
 
 OUT = Path(__file__).parent / "out"
 DEFAULT = railjax.Params()
@@ -281,18 +280,6 @@ def cluster_list(reports, overall, min_failures=3):
     return sorted(out, key=lambda c: -c["lift"])
 
 
-def atomic_write(path, write):
-    """Call `write(file)` on a temporary file next to `path`, then move it into place."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=1_000_000, help="number of cases (default 10⁶)")
@@ -447,7 +434,7 @@ def main(argv=None):
             cases=failed_cases),
     )
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.out / "convergence_map.json", lambda f: f.write((json.dumps(result, indent=1) + "\n").encode()))
+    atomic_write(args.out / "convergence_map.json", json.dumps(result, indent=1) + "\n")
     plot(result, args.out / "convergence_map.png")
     ic = result["independent_check"]
     print(f"{n} cases in {wall:.0f} s: {100 * (1 - overall):.4f} % converged "
@@ -493,7 +480,8 @@ def plot(result, path):
         ax.set_ylim(0, 1)
     fig.suptitle(f"{result['cases']} cases, {100 * result['convergence_rate']:.4f} % converged", fontsize=10)
     fig.tight_layout()
-    atomic_write(path, lambda f: fig.savefig(f, dpi=100, format="png"))
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, dpi=100, format="png")
     plt.close(fig)
 
 

@@ -10,8 +10,6 @@ Run: python experiments/creep_coefficients.py
 """
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import jax
@@ -23,22 +21,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import railjax  # noqa: E402
+from railjax._io import atomic_open, atomic_write  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "out"
 RADIUS, SPEED = 280.0, 13.0
-
-
-def write_atomically(path: Path, write):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def derived(p: railjax.Params) -> dict:
@@ -93,8 +79,7 @@ def main():
         creep_force_hertz_kalker_N=np.asarray(with_derived.creep_force).tolist(),
         all_converged=bool(np.all(with_table.converged) and np.all(with_derived.converged)))
 
-    write_atomically(OUT / "creep_coefficients.json",
-                     lambda tmp: Path(tmp).write_text(json.dumps(result, indent=2) + "\n"))
+    atomic_write(OUT / "creep_coefficients.json", json.dumps(result, indent=2) + "\n")
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.4), dpi=100, constrained_layout=True)
     left.plot(radii, np.asarray(swept.c11) / 1e6, label="C11 (MN)")
@@ -111,7 +96,8 @@ def main():
     right.axvline(p.wheel_profile_radius, color="0.6", lw=0.8)
     right.set(xlabel="wheel profile radius R (m)", ylabel="kN", title=f"Rc = {RADIUS:g} m, V = {SPEED:g} m/s")
     right.legend(fontsize=8)
-    write_atomically(OUT / "creep_coefficients.png", lambda tmp: fig.savefig(tmp, format="png"))
+    with atomic_open(OUT / "creep_coefficients.png", "wb") as f:
+        fig.savefig(f, format="png")
 
     print(json.dumps({k: result[k] for k in ("derived", "derived_over_fixed", "table3")}, indent=2))
 
