@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from railjax._io import atomic_write
+
 RUNS = {"one": "one CPU device", "two": "two CPU devices (--xla_force_host_platform_device_count=2)"}
 
 
@@ -77,7 +79,7 @@ def main() -> None:
               f"{r['cpu_s']:.1f} s CPU, {r['failed']} failed, load {r['load_average_before']:.1f}")
     path = Path(__file__).parent / "results" / f"monte_carlo-{samples:.0e}.json".replace("+0", "")
     path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(dict(machine=platform.processor() or platform.machine(), cores=os.cpu_count(),
+    atomic_write(path, json.dumps(dict(machine=platform.processor() or platform.machine(), cores=os.cpu_count(),
                                     records=records), indent=2) + "\n")
     print(f"wrote {path}")
 

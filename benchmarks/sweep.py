@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from railjax._io import atomic_write
+
 RUNS = {
     "one": "one CPU device",
     "two": "two CPU devices (--xla_force_host_platform_device_count=2), sharded by railjax",
@@ -157,7 +159,7 @@ def main() -> None:
     results = Path(__file__).parent / "results"
     results.mkdir(exist_ok=True)
     path = results / f"sweep-{cases:.0e}.json".replace("+", "")
-    path.write_text(json.dumps(dict(benchmark="sweep", machine=machine(), runs=records), indent=2) + "\n")
+    atomic_write(path, json.dumps(dict(benchmark="sweep", machine=machine(), runs=records), indent=2) + "\n")
     print(f"wrote {path}")
 
 

@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import railjax
+from railjax._io import atomic_open, atomic_write
 
 F_PAPER, R_PAPER = 35.1e3, 12.8e3
 OUT = Path(__file__).parent / "out"
@@ -41,7 +42,7 @@ def main():
                   flange_clearance=[float(clearance[0]), float(clearance[-1]), len(clearance)]),
     )
     OUT.mkdir(exist_ok=True)
-    (OUT / "calibration.json").write_text(json.dumps(result, indent=2) + "\n")
+    atomic_write(OUT / "calibration.json", json.dumps(result, indent=2) + "\n")
     fig, ax = plt.subplots(figsize=(5.5, 4))
     m = ax.contourf(clearance * 1e3, friction, np.minimum(worst, 0.3) * 100, levels=np.arange(0, 31, 2.5))
     ax.contour(clearance * 1e3, friction, worst * 100, levels=[5], colors="w", linewidths=1.5)
@@ -50,7 +51,8 @@ def main():
     ax.set(xlabel="flange clearance c [mm]", ylabel="friction μ [-]", title="Calibration against Table 3 (white: 5 %)")
     ax.legend(loc="lower right")
     fig.tight_layout()
-    fig.savefig(OUT / "calibration.png", dpi=100)
+    with atomic_open(OUT / "calibration.png", "wb") as f:
+        fig.savefig(f, format="png", dpi=100)
     print(json.dumps(result, indent=2))
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import scipy.optimize
 
 import railjax
+from railjax._io import atomic_write
 
 OUT = Path(__file__).parent / "out"
 X_SCALE = np.array([1e-2, 1e-3, 1e-2, 1e-3, 1e-2, 1e-3, 1e-2, 1e-3, 1e5, 1e5])
@@ -84,7 +85,7 @@ def main():
         "A3_row5_term_read_N": -W * zeta * y0, "A3_row5_term_literal_N": -W * zeta * p.cone_angle,
     }
     OUT.mkdir(exist_ok=True)
-    (OUT / "literal_readings.json").write_text(json.dumps(result, indent=2) + "\n")
+    atomic_write(OUT / "literal_readings.json", json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
 
 

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import railjax
+from railjax._io import atomic_open, atomic_write
 
 OUT = Path(__file__).parent / "out"
 RADII = np.linspace(150.0, 1000.0, 6)
@@ -38,7 +39,7 @@ def main():
                  "iterations max": int(np.max(grid.iterations))},
     }
     OUT.mkdir(exist_ok=True)
-    (OUT / "table3.json").write_text(json.dumps(result, indent=2) + "\n")
+    atomic_write(OUT / "table3.json", json.dumps(result, indent=2) + "\n")
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharex=True)
     for i, radius in enumerate(RADII):
@@ -53,7 +54,8 @@ def main():
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(OUT / "grid36.png", dpi=100)
+    with atomic_open(OUT / "grid36.png", "wb") as f:
+        fig.savefig(f, format="png", dpi=100)
     print(json.dumps(result["table3"], indent=2))
     print(f"grid: {result['grid']['converged']}/{result['grid']['cases']} converged")
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import railjax
+from railjax._io import atomic_open, atomic_write
 
 OUT = Path(__file__).parent / "out"
 RADII = np.array([150.0, 200.0, 280.0, 400.0, 600.0])
@@ -52,7 +53,7 @@ def main() -> None:
     record["radii"] = dict(radii.as_dict(), wall_s=time.perf_counter() - t)
     record["load_average_end"] = os.getloadavg()[0]
     plot_radii(radii, OUT / "tolerance_study_radii.png")
-    (OUT / "tolerance_study.json").write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
+    atomic_write(OUT / "tolerance_study.json", json.dumps(record, indent=2, allow_nan=False) + "\n")
 
     d = record["table3"]
     print(f"280 m, 13 m/s: {d['samples']} samples in {d['wall_s']:.1f} s, {d['failed']} failed; F/N p50 "
@@ -91,7 +92,8 @@ def plot_radii(result, path) -> None:
     bx.set_ylabel("P(F/N ≥ Nadal limit)")
     bx.set_title("probability of exceeding Nadal's limit (95 % Wilson)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png")
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ import optax
 from scipy.optimize import minimize
 
 import railjax
+from railjax._io import atomic_open, atomic_write
 
 OUT = Path(__file__).parent / "out"
 P = railjax.Params()
@@ -190,7 +191,8 @@ def part_a(quick):
     bx.set_ylabel("best objective − grid optimum")
     bx.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(OUT / "tune_cost.png", dpi=100)
+    with atomic_open(OUT / "tune_cost.png", "wb") as f:
+        fig.savefig(f, format="png", dpi=100)
     plt.close(fig)
     return result
 
@@ -252,7 +254,8 @@ def part_b(quick):
     ax.set_ylabel("safety: smooth max F/N")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(OUT / "tune_front.png", dpi=100)
+    with atomic_open(OUT / "tune_front.png", "wb") as f:
+        fig.savefig(f, format="png", dpi=100)
     plt.close(fig)
     # Distance of the tuned nominal front from the grid front: for each tuned point, the grid front's safety
     # at the same comfort (interpolated) minus the tuned safety (> 0: the tuned design is better than the grid).
@@ -343,7 +346,7 @@ def main():
     OUT.mkdir(exist_ok=True)
     result = {"part_a": part_a(args.quick), "part_b": part_b(args.quick), "part_c": part_c(args.quick),
               "quick": args.quick, "device": str(jax.devices()[0])}
-    (OUT / "tune_suspension.json").write_text(json.dumps(result, indent=1) + "\n")
+    atomic_write(OUT / "tune_suspension.json", json.dumps(result, indent=1) + "\n")
     a = result["part_a"]
     print(f"grid optimum {a['grid']['optimum']:.6f} (resolution {a['grid']['resolution']:.1e}); tuned "
           f"{a['tune']['loss']:.6f} ({a['tune']['minus_grid_optimum']:+.1e}); solves: grid {a['grid']['solves']}, "
