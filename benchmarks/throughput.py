@@ -60,7 +60,7 @@ import optimistix as optx  # noqa: E402
 import scipy.optimize  # noqa: E402
 
 import railjax  # noqa: E402
-from railjax._io import atomic_open, atomic_write  # noqa: E402
+from railjax._io import atomic_write, save_figure  # noqa: E402
 
 P = railjax.Params()
 
@@ -215,8 +215,7 @@ def plot(path: Path):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, dpi=100, format="png")
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import railjax
-from railjax._io import atomic_open, atomic_write
+from railjax._io import atomic_write, save_figure
 
 F_PAPER, R_PAPER = 35.1e3, 12.8e3
 OUT = Path(__file__).parent / "out"
@@ -51,8 +51,7 @@ def main():
     ax.set(xlabel="flange clearance c [mm]", ylabel="friction μ [-]", title="Calibration against Table 3 (white: 5 %)")
     ax.legend(loc="lower right")
     fig.tight_layout()
-    with atomic_open(OUT / "calibration.png", "wb") as f:
-        fig.savefig(f, format="png", dpi=100)
+    save_figure(fig, OUT / "calibration.png", dpi=100)
     print(json.dumps(result, indent=2))
 
 

@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import railjax  # noqa: E402
-from railjax._io import atomic_open, atomic_write  # noqa: E402
+from railjax._io import atomic_write, save_figure  # noqa: E402
 
 OUT = pathlib.Path(__file__).parent / "out"
 MODELS = ("paper", "consistent")
@@ -55,8 +55,7 @@ def plot_forces(by_speed, by_radius, path):
     axes[1, 0].set_ylabel("creep force R (kN)")
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, dpi=100, format="png")
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 
@@ -75,8 +74,7 @@ def plot_balance(by_speed, path):
     axes[0].set_ylabel("lateral force on one bogie's wheelsets (kN)")
     axes[1].legend(fontsize=7)
     fig.tight_layout()
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, dpi=100, format="png")
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 

@@ -33,7 +33,7 @@ import numpy as np
 import scipy.optimize
 
 import railjax
-from railjax._io import atomic_open, atomic_write
+from railjax._io import atomic_write, save_figure
 
 OUT = Path(__file__).parent / "out"
 DEFAULT = railjax.Params()
@@ -480,8 +480,7 @@ def plot(result, path):
         ax.set_ylim(0, 1)
     fig.suptitle(f"{result['cases']} cases, {100 * result['convergence_rate']:.4f} % converged", fontsize=10)
     fig.tight_layout()
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, dpi=100, format="png")
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import railjax  # noqa: E402
-from railjax._io import atomic_open, atomic_write  # noqa: E402
+from railjax._io import atomic_write, save_figure  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "out"
 RADIUS, SPEED = 280.0, 13.0
@@ -96,8 +96,7 @@ def main():
     right.axvline(p.wheel_profile_radius, color="0.6", lw=0.8)
     right.set(xlabel="wheel profile radius R (m)", ylabel="kN", title=f"Rc = {RADIUS:g} m, V = {SPEED:g} m/s")
     right.legend(fontsize=8)
-    with atomic_open(OUT / "creep_coefficients.png", "wb") as f:
-        fig.savefig(f, format="png")
+    save_figure(fig, OUT / "creep_coefficients.png")
 
     print(json.dumps({k: result[k] for k in ("derived", "derived_over_fixed", "table3")}, indent=2))
 

@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import railjax
-from railjax._io import atomic_open, atomic_write
+from railjax._io import atomic_write, save_figure
 
 OUT = Path(__file__).parent / "out"
 RADII = np.linspace(150.0, 1000.0, 6)
@@ -54,8 +54,7 @@ def main():
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    with atomic_open(OUT / "grid36.png", "wb") as f:
-        fig.savefig(f, format="png", dpi=100)
+    save_figure(fig, OUT / "grid36.png", dpi=100)
     print(json.dumps(result["table3"], indent=2))
     print(f"grid: {result['grid']['converged']}/{result['grid']['cases']} converged")
 

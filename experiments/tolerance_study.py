@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import railjax
-from railjax._io import atomic_open, atomic_write
+from railjax._io import atomic_write, save_figure
 
 OUT = Path(__file__).parent / "out"
 RADII = np.array([150.0, 200.0, 280.0, 400.0, 600.0])
@@ -92,8 +92,7 @@ def plot_radii(result, path) -> None:
     bx.set_ylabel("P(F/N ≥ Nadal limit)")
     bx.set_title("probability of exceeding Nadal's limit (95 % Wilson)", fontsize=10)
     fig.tight_layout()
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, format="png")
+    save_figure(fig, path)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ import optax
 from scipy.optimize import minimize
 
 import railjax
-from railjax._io import atomic_open, atomic_write
+from railjax._io import atomic_write, save_figure
 
 OUT = Path(__file__).parent / "out"
 P = railjax.Params()
@@ -191,8 +191,7 @@ def part_a(quick):
     bx.set_ylabel("best objective − grid optimum")
     bx.legend(fontsize=7)
     fig.tight_layout()
-    with atomic_open(OUT / "tune_cost.png", "wb") as f:
-        fig.savefig(f, format="png", dpi=100)
+    save_figure(fig, OUT / "tune_cost.png", dpi=100)
     plt.close(fig)
     return result
 
@@ -254,8 +253,7 @@ def part_b(quick):
     ax.set_ylabel("safety: smooth max F/N")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    with atomic_open(OUT / "tune_front.png", "wb") as f:
-        fig.savefig(f, format="png", dpi=100)
+    save_figure(fig, OUT / "tune_front.png", dpi=100)
     plt.close(fig)
     # Distance of the tuned nominal front from the grid front: for each tuned point, the grid front's safety
     # at the same comfort (interpolated) minus the tuned safety (> 0: the tuned design is better than the grid).

@@ -38,6 +38,14 @@ def atomic_write(path, data: bytes | str) -> None:
         f.write(data)
 
 
+def save_figure(fig, path, **options) -> None:
+    """Save a matplotlib figure to `path` through `atomic_open`, in the format its suffix names (png without a
+    suffix) unless `options` (passed to `savefig`) give one."""
+    options.setdefault("format", Path(path).suffix.lstrip(".").lower() or "png")
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, **options)
+
+
 def read_toml(path) -> dict:
     """Parse a TOML file, turning every failure into a `ValueError` that names the file."""
     try:

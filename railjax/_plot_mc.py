@@ -3,12 +3,9 @@ against the most influential one."""
 
 from __future__ import annotations
 
-import io
-from pathlib import Path
-
 import numpy as np
 
-from ._io import atomic_write
+from ._io import save_figure
 from ._monte_carlo import MonteCarloResult
 from ._params import parameter_info
 from ._sensitivity import SensitivityResult
@@ -114,6 +111,4 @@ def plot_monte_carlo(result: MonteCarloResult, path, sensitivity: SensitivityRes
     ax.set_title(f"F against the most influential tolerance, {_label(result, point)}", fontsize=9)
     fig.suptitle(f"railjax Monte Carlo: {result.samples} samples, {int(np.sum(result.failed))} failed", fontsize=11)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format=Path(path).suffix.lstrip(".") or "png")
-    atomic_write(path, buffer.getvalue())
+    save_figure(fig, path)

@@ -1,12 +1,11 @@
 """The curving chart engineers read: F/N against Nadal's limit (Eq. 16) and the creep force R (Eq. 20) over the
 (radius, speed) plane, and the highest safe speed of each curve radius."""
 
-import io
 import math
 
 import numpy as np
 
-from ._io import atomic_write
+from ._io import save_figure
 from ._params import Params
 from ._solve import solve
 from ._sweep import SweepResult
@@ -121,7 +120,5 @@ def plot_sweep(result: SweepResult, path=None, *, limit: float | None = None, sp
     left.set_title("derailment quotient F/N (Eq. 16)")
     right.set_title("largest creep resultant R (Eq. 20)")
     if path is not None:
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format=str(path).rsplit(".", 1)[-1].lower())
-        atomic_write(path, buffer.getvalue())
+        save_figure(fig, path)
     return fig

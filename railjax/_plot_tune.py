@@ -1,10 +1,9 @@
 """Figures of tuning runs: the convergence history of `tune` and the safety–comfort front of `trade_off`."""
 
-import io
 
 import numpy as np
 
-from ._io import atomic_write
+from ._io import save_figure
 from ._tune import TradeOff, TuneResult
 
 
@@ -20,11 +19,9 @@ def _figure(ncols: int):
 def _save(fig, path) -> None:
     import matplotlib.pyplot as plt
 
-    buffer = io.BytesIO()
     fig.tight_layout()
-    fig.savefig(buffer, format="png", dpi=100)
+    save_figure(fig, path, format="png", dpi=100)
     plt.close(fig)
-    atomic_write(path, buffer.getvalue())
 
 
 def plot_history(result: TuneResult, path) -> None:
