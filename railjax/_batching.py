@@ -96,13 +96,13 @@ def _unpack(pack, tails, batched: bool):
 
 @functools.cache
 def _compiled(fn, static: tuple, devices: tuple | None, treedef, signature: tuple):
-    """`fn` with its static options as a jitted program of the packed arguments (`_call`), and the layout of its
-    packed outputs (filled when it is first traced). Arguments and outputs travel as one array per dtype (and
-    per batched or shared), so that a call costs a few transfers instead of one per leaf. Over several devices
-    each runs the kernel on its own slice of the batch (`shard_map`), so no device waits for another's Newton
-    loop and no collective is needed."""
+    """`fn` with its static options as a jitted program of the packed arguments (`_call`), and its layout: the
+    `inputs` groups of `_groups` and the `outputs` packs (filled when the program is first traced). Arguments and
+    outputs travel as one array per dtype (and per batched or shared), so that a call costs a few transfers
+    instead of one per leaf. Over several devices each runs the kernel on its own slice of the batch
+    (`shard_map`), so no device waits for another's Newton loop and no collective is needed."""
     groups = _groups(signature)
-    layout = {}
+    layout = dict(inputs=groups)
 
     def f(*packs):
         leaves = [None] * len(signature)
@@ -118,8 +118,8 @@ def _compiled(fn, static: tuple, devices: tuple | None, treedef, signature: tupl
         by_dtype = {}
         for i, v in enumerate(flat):
             by_dtype.setdefault(np.dtype(v.dtype).str, []).append(i)
-        layout.update(tree=tree, groups=[(index, [flat[i].shape[1:] for i in index]) for index in by_dtype.values()],
-                      n=len(flat))
+        layout.update(tree=tree, n=len(flat),
+                      outputs=[(index, [flat[i].shape[1:] for i in index]) for index in by_dtype.values()])
         return tuple(_pack([flat[i] for i in index], True, jnp) for index in by_dtype.values())
 
     if devices is not None:
@@ -159,7 +159,7 @@ def _call(fn, static: tuple, args, size: int):
     signature = _signature(leaves, batched)
     (program, layout), _ = _local_program(fn, static, treedef, signature)
     packs = []
-    for (kind, _), index in _groups(signature).items():
+    for (kind, _), index in layout["inputs"].items():
         if kind == "alone":
             v = leaves[index[0]]
             packs.append(_pad(v, size) if batched[index[0]] else v)
@@ -170,7 +170,7 @@ def _call(fn, static: tuple, args, size: int):
 
     def fetch():
         flat = [None] * layout["n"]
-        for (index, tails), pack in zip(layout["groups"], out, strict=True):
+        for (index, tails), pack in zip(layout["outputs"], out, strict=True):
             for i, part in zip(index, _unpack(np.asarray(pack), tails, True), strict=True):
                 flat[i] = part
         return jax.tree_util.tree_unflatten(layout["tree"], flat)
@@ -335,8 +335,8 @@ class ProgressBar:
 def map_cases(fn, make_inputs: Callable, n: int, *, static: dict, chunk_size: int | None = None,
               select: Callable | None = None, client=None, progress: bool = False, fallback: Fallback | None = None):
     """`fn` over `n` cases whose inputs `make_inputs(start, stop)` builds one chunk at a time, so that memory is
-    bounded by the chunk size plus the collected outputs (which `select`, applied to each chunk's outputs before
-    they leave the device, can thin out).
+    bounded by the chunk size plus the collected outputs (which `select`, applied to each chunk's outputs as they
+    arrive in host memory, can thin out).
 
     **Arguments:**
     - `fn`, `static`: the kernel and its static options (module docstring).
