@@ -180,12 +180,8 @@ def flops_per_iteration(c, n=2048):
     c = subset(c, n)
 
     def newton_pass(f, r, v):
-        p = P.replace(friction=f)
-        x_scale, r_scale = _solve._scales(p)
-        return _solve.newton_batch(lambda x: railjax.residual(x, p, r, v), _solve._starts(p, 1.0 / r)[0],
-                                   x_scale=x_scale, r_scale=r_scale, rtol=1e-10, atol=1e-10,
-                                   max_steps=_solve._PLAIN_STEPS,
-                                   contact_state=lambda x: _solve.contact_state(x, p, 1.0 / r))[0]
+        return _solve._equilibrium(P.replace(friction=f), r, v, stages=("plain",), model="paper", method="newton",
+                                   rtol=1e-10, atol=1e-10, max_steps=100)[0]
 
     fn = jax.jit(newton_pass)
     analysis = fn.lower(c["friction"], c["radius"], c["speed"]).compile().cost_analysis()

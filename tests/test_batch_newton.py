@@ -11,9 +11,7 @@ from test_solver import batch, solve_case, unknowns, wide_sample
 
 import railjax
 from railjax import _batching, _solve
-from railjax._batch_newton import newton_batch
-from railjax._solution import contact_state
-from railjax._solve import _scales, _starts
+from railjax._solve import _scales
 
 STATIC = dict(model="paper", method="newton", rtol=1e-10, atol=1e-10, max_steps=100)
 
@@ -37,11 +35,8 @@ def test_batch_last_residual_is_the_vmapped_residual(sample, model):
 
 
 def _plain_pass(params, radius, speed):
-    curvature = 1.0 / radius
-    x_scale, r_scale = _scales(params)
-    return newton_batch(lambda x: railjax.residual(x, params, radius, speed), _starts(params, curvature)[0],
-                        x_scale=x_scale, r_scale=r_scale, contact_state=lambda x: contact_state(x, params, curvature),
-                        rtol=1e-10, atol=1e-10, max_steps=_solve._PLAIN_STEPS)
+    """The plain stage of the solve alone (`_batch_newton.newton_batch` as `_solve` calls it)."""
+    return _solve._equilibrium(params, radius, speed, stages=("plain",), **STATIC)
 
 
 def test_plain_newton_pass_agrees_with_the_globalised_solver(sample):
@@ -50,12 +45,12 @@ def test_plain_newton_pass_agrees_with_the_globalised_solver(sample):
     params, radius, speed = sample
     x, stats = jax.jit(_plain_pass)(params, radius, speed)
     x_ref, ref = jax.jit(jax.vmap(functools.partial(solve_case, max_steps=100)))(params, radius, speed)
-    fast = np.asarray(stats.converged)
+    fast = np.asarray(stats.status) == railjax.Status.CONVERGED
     assert fast.mean() > 0.6
     assert np.all(np.asarray(ref.status)[fast] == railjax.Status.CONVERGED)
     assert np.all(np.asarray(stats.residual_norm)[fast] <= 1e-10)
     x_scale = np.asarray(jax.vmap(lambda p: _scales(p)[0])(params))
-    np.testing.assert_allclose(np.asarray(x).T[fast] / x_scale[fast], np.asarray(x_ref)[fast] / x_scale[fast],
+    np.testing.assert_allclose(np.asarray(x)[fast] / x_scale[fast], np.asarray(x_ref)[fast] / x_scale[fast],
                                atol=1e-8)
     assert np.all(np.asarray(stats.iterations)[~fast] == _solve._PLAIN_STEPS)
 
